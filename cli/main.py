@@ -1,0 +1,117 @@
+"""The `pats` command: parsing, progress and messages; the work is done by the library."""
+from __future__ import annotations
+
+import sys
+
+import click
+
+from pats import __version__
+
+
+class _Bar:
+    """A click progress bar driven by (done, total) callbacks."""
+
+    def __init__(self, label: str):
+        self.label, self.bar, self.done = label, None, 0
+
+    def __call__(self, done: int, total: int) -> None:
+        if self.bar is None:
+            self.bar = click.progressbar(length=total, label=self.label, file=sys.stderr, show_pos=True,
+                                         show_eta=True)
+            self.bar.__enter__()
+        self.bar.update(done - self.done)
+        self.done = done
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.__exit__(None, None, None)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="pats")
+def main() -> None:
+    """Co-speech gesture research on PATS: ingest OpenPose, audio and transcripts, split, load, benchmark.
+
+    \b
+    Example, end to end on a generated corpus:
+      pats synth raw/ --speakers 4 --minutes 10
+      pats ingest raw/ corpus/
+    """
+
+
+@main.command()
+@click.argument("raw", type=click.Path(exists=True, file_okay=False))
+@click.argument("out", type=click.Path(file_okay=False))
+@click.option("--jobs", "-j", type=click.IntRange(min=1), default=None, help="Worker processes [default: all cores].")
+@click.option("--strict", is_flag=True, help="Stop with a non-zero exit at the first rejection.")
+@click.option("--fps", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="Source frame rate for videos that have none in videos.csv or the interval table.")
+@click.option("--pattern", default="*_keypoints.json", show_default=True,
+              help="File-name pattern of the OpenPose frame files; the frame number is the last number in it.")
+@click.option("--min-detected", type=click.FloatRange(0, 1), default=0.5, show_default=True,
+              help="Reject an interval where fewer frames than this fraction show a person.")
+@click.option("--resample", default="soxr_hq", show_default=True,
+              help="Resampler to 16 kHz for log_mel_400 (librosa res_type; PATS used kaiser_best, needs resampy).")
+@click.option("--shard-hours", type=click.FloatRange(min=0, min_open=True), default=1.0, show_default=True,
+              help="Hours of intervals per shard file.")
+def ingest(raw: str, out: str, jobs: int | None, strict: bool, fps: float | None, pattern: str,
+           min_detected: float, resample: str, shard_hours: float) -> None:
+    """Turn a raw corpus (OpenPose JSON, audio, word timings) into aligned HDF5 shards plus a manifest.
+
+    RAW holds intervals.csv (the PATS interval table), optionally videos.csv (video_fn, fps), and the folders
+    keypoints/, audio/ and transcripts/ (see DATASET.md). OUT receives shards/, manifest.csv, rejects.csv,
+    vocab.txt and corpus.json. Re-running the same command resumes an interrupted run.
+
+    \b
+    Example:
+      pats ingest raw/ corpus/ --jobs 2
+    """
+    from pats.extract import Settings
+    from pats.ingest import IngestError, ingest as run
+    from pats.raw import RawCorpusError
+
+    bar = _Bar("ingest")
+    try:
+        summary = run(raw, out, jobs=jobs, strict=strict, fps=fps, shard_seconds=shard_hours * 3600,
+                      settings=Settings(pattern=pattern, min_detected=min_detected, resample=resample),
+                      progress=bar)
+    except (IngestError, RawCorpusError) as exc:
+        bar.close()
+        raise click.ClickException(str(exc)) from None
+    bar.close()
+    for line in summary.lines():
+        click.echo(line)
+    for r in summary.rejects[:10]:
+        click.echo(f"  rejected: {r.message()}")
+    if len(summary.rejects) > 10:
+        click.echo(f"  ... and {len(summary.rejects) - 10} more in {out}/rejects.csv")
+
+
+@main.command()
+@click.argument("corpus", type=click.Path(exists=True, file_okay=False))
+def info(corpus: str) -> None:
+    """Summarise an ingested corpus: intervals, hours and frames per speaker and split, and the rejections.
+
+    \b
+    Example:
+      pats info corpus/
+    """
+    from pats.corpus import Corpus, CorpusError
+
+    try:
+        c = Corpus(corpus)
+    except CorpusError as exc:
+        raise click.ClickException(str(exc)) from None
+    table = c.summary()
+    click.echo(table.to_string(index=False, float_format=lambda x: f"{x:.3f}") if len(table) else "no intervals")
+    rejects = c.rejects
+    m = c.manifest
+    click.echo(f"{len(m)} rows: {int((m.status == 'ok').sum())} complete, {int((m.status == 'partial').sum())} "
+               f"with a modality missing, {int((m.status == 'rejected').sum())} rejected; "
+               f"{len(rejects)} rejection(s) in rejects.csv")
+    for code, n in rejects["code"].value_counts().sort_index().items():
+        click.echo(f"  {code}: {n}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,303 @@
+"""Audio decoding and the PATS audio features: log_mel_400, log_mel_512 and the silence flags."""
+from __future__ import annotations
+
+import os
+from functools import lru_cache
+from pathlib import Path
+
+import librosa
+import numpy as np
+import scipy
+import scipy.fft
+import scipy.sparse
+import soundfile as sf
+import soxr
+from numpy.lib.stride_tricks import sliding_window_view
+
+
+class AudioError(ValueError):
+    """Audio that cannot be used; the message names the file and the problem."""
+
+
+#: Seconds decoded and discarded before an MP3 segment: after a seek, mpg123 lacks the bit
+#: reservoir of earlier frames, and at low bitrates the first ~0.3 s it decodes are wrong.
+MP3_PREROLL = 1.0
+
+SR_400 = 16000
+LOG_MEL_400: dict = {
+    "sr": SR_400,
+    "resample": "soxr_hq",
+    "length": "round(len(y) * 16000 / sr) samples after resampling (cut or zero-padded)",
+    "n_fft": 512,
+    "hop_length": 160,
+    "win_length": 400,
+    "window": "hann, periodic, zero-padded centrally to n_fft",
+    "center": False,
+    "spectrum": "magnitude",
+    "n_mels": 64,
+    "fmin": 125.0,
+    "fmax": 7500.0,
+    "mel_scale": "slaney",
+    "mel_norm": None,
+    "zero_to": 1e-6,
+    "log": "natural",
+    "frames": "1 + (N16 - 512) // 160, 0 when N16 < 512",
+    "frame_centre_s": "(160 * i + 256) / 16000",
+}
+LOG_MEL_512: dict = {
+    "sr": "native",
+    "n_fft": 2048,
+    "hop_length": 512,
+    "win_length": 2048,
+    "window": "hann, periodic",
+    "center": True,
+    "pad_mode": "reflect",
+    "spectrum": "power",
+    "n_mels": 128,
+    "fmin": 0.0,
+    "fmax": "sr / 2",
+    "mel_scale": "slaney",
+    "mel_norm": "slaney",
+    "zero_to": 1e-10,
+    "log": "natural",
+    "frames": "1 + N // 512",
+    "frame_centre_s": "512 * i / sr",
+}
+
+#: Silence rule: 10 ms sub-frames at 16 kHz; a sub-frame is voiced when its RMS level exceeds both
+#: SILENCE_FLOOR_DBFS and (the loudest sub-frame of the segment - SILENCE_RANGE_DB).
+SILENCE_SR = 16000
+SILENCE_SUBFRAME = 160
+SILENCE_FLOOR_DBFS = -55.0
+SILENCE_RANGE_DB = 40.0
+SILENCE_RULE: dict = {
+    "sr": SILENCE_SR,
+    "resample": "soxr_hq, as log_mel_400",
+    "subframe_samples": SILENCE_SUBFRAME,
+    "subframe_grid": "from the first sample of each pose frame; a trailing partial sub-frame is dropped",
+    "pose_frame": "16 kHz samples [round(t * 16000 / fps), round((t + 1) * 16000 / fps))",
+    "level": "RMS in dBFS, 20 * log10(sqrt(mean(x ** 2))), full scale = 1.0",
+    "floor_dbfs": SILENCE_FLOOR_DBFS,
+    "range_db": SILENCE_RANGE_DB,
+    "voiced": "level > floor_dbfs and level > (loudest sub-frame of the segment - range_db)",
+    "flag": "1 (silence) when at most half of the frame's whole sub-frames are voiced; "
+            "sub-frames past the end of the audio are unvoiced",
+    "dtype": "uint8",
+}
+
+_CHUNK_400 = 1024
+_CHUNK_512 = 256
+
+
+def read_segment(
+    path: str | os.PathLike, start: float = 0.0, duration: float | None = None, tolerance: float = 0.1
+) -> tuple[np.ndarray, int]:
+    """Decode [start, start+duration) seconds of an audio file (wav, flac, mp3, any sample rate) as mono float32 at its native rate."""
+    path = Path(path)
+    if start < 0 or (duration is not None and duration < 0):
+        raise AudioError(f"{path}: negative start ({start}) or duration ({duration})")
+    if not path.is_file():
+        raise AudioError(f"{path}: file not found")
+    if path.stat().st_size == 0:
+        raise AudioError(f"{path}: file is empty (0 bytes)")
+    try:
+        with sf.SoundFile(path) as f:
+            sr, total = f.samplerate, f.frames
+            if total <= 0:
+                raise AudioError(f"{path}: file has no audio samples")
+            s0 = round(start * sr)
+            if s0 >= total:
+                raise AudioError(
+                    f"{path}: segment starts at {start:.3f} s but the file ends at {total / sr:.3f} s"
+                )
+            n = total - s0 if duration is None else round(duration * sr)
+            pre = min(s0, round(MP3_PREROLL * sr)) if f.format == "MP3" else 0
+            f.seek(s0 - pre)
+            data = f.read(pre + min(n, total - s0), dtype="float32", always_2d=True)[pre:]
+    except AudioError:
+        raise
+    except (sf.LibsndfileError, RuntimeError, OSError) as e:
+        raise AudioError(f"{path}: cannot decode audio ({e})") from e
+    y = data[:, 0].copy() if data.shape[1] == 1 else data.mean(axis=1, dtype=np.float32)
+    if len(y) < n:
+        missing = n - len(y)
+        if missing > tolerance * sr:
+            raise AudioError(
+                f"{path}: file ends at {(s0 + len(y)) / sr:.3f} s but the segment ends at "
+                f"{(s0 + n) / sr:.3f} s ({missing / sr:.3f} s short, tolerance {tolerance} s)"
+            )
+        y = np.concatenate([y, np.zeros(missing, np.float32)])
+    return y, sr
+
+
+def _as_mono(y: np.ndarray) -> np.ndarray:
+    y = np.asarray(y, dtype=np.float32)
+    if y.ndim != 1:
+        raise ValueError(f"expected mono audio as a 1-D array, got shape {y.shape}")
+    return y
+
+
+def _to_16k(y: np.ndarray, sr: int, resample: str) -> np.ndarray:
+    """Resample to 16 kHz, then cut or zero-pad to exactly round(len(y) * 16000 / sr) samples."""
+    y = _as_mono(y)
+    n16 = round(len(y) * SR_400 / sr)
+    if sr == SR_400 or len(y) == 0:
+        y16 = y
+    elif resample.startswith("soxr"):
+        y16 = soxr.resample(y, sr, SR_400, quality=resample)
+    else:
+        try:
+            y16 = librosa.resample(y, orig_sr=sr, target_sr=SR_400, res_type=resample)
+        except ImportError as e:
+            raise ImportError(
+                f"resample={resample!r} needs a package that is not installed ({e}); "
+                f"'kaiser_best'/'kaiser_fast' need resampy, 'sinc_*' need samplerate"
+            ) from e
+    y16 = np.asarray(y16, dtype=np.float32)
+    if len(y16) >= n16:
+        return y16[:n16]
+    return np.concatenate([y16, np.zeros(n16 - len(y16), np.float32)])
+
+
+@lru_cache(maxsize=16)
+def _window(n: int, dtype: type = np.float32) -> np.ndarray:
+    return librosa.filters.get_window("hann", n, fftbins=True).astype(dtype)
+
+
+@lru_cache(maxsize=32)
+def _mel(
+    sr: int, n_fft: int, n_mels: int, fmin: float, fmax: float, norm: str | None, dtype: type = np.float32
+) -> scipy.sparse.csr_matrix:
+    m = librosa.filters.mel(sr=sr, n_fft=n_fft, n_mels=n_mels, fmin=fmin, fmax=fmax, htk=False, norm=norm, dtype=np.float64)
+    return scipy.sparse.csr_matrix(m.astype(dtype))
+
+
+def _mel_400(dtype: type = np.float32) -> scipy.sparse.csr_matrix:
+    return _mel(SR_400, 512, 64, 125.0, 7500.0, None, dtype)
+
+
+@lru_cache(maxsize=1)
+def _band_weight_400() -> np.ndarray:
+    return np.asarray(_mel_400().sum(axis=1), dtype=np.float32).ravel()
+
+
+def n_frames_400(duration: float) -> int:
+    """Number of log_mel_400 frames for a segment of `duration` seconds (pass len(y) / sr for an exact match)."""
+    n16 = round(duration * SR_400)
+    return 0 if n16 < 512 else 1 + (n16 - 512) // 160
+
+
+def n_frames_512(duration: float, sr: int) -> int:
+    """Number of log_mel_512 frames for a segment of `duration` seconds at `sr` Hz."""
+    return 1 + round(duration * sr) // 512
+
+
+def frame_times_400(n: int) -> np.ndarray:
+    """Centre time in seconds of each of `n` log_mel_400 frames, relative to the segment start."""
+    return (160.0 * np.arange(n) + 256.0) / SR_400
+
+
+def frame_times_512(n: int, sr: int) -> np.ndarray:
+    """Centre time in seconds of each of `n` log_mel_512 frames at `sr` Hz, relative to the segment start."""
+    return 512.0 * np.arange(n) / sr
+
+
+#: A log_mel_400 frame is recomputed in float64 when some band's value is below this fraction of
+#: (band weight x frame RMS spectrum); there float32 FFT rounding (about 1e-7 of the frame's RMS per
+#: bin) would exceed ~6e-5 in log units. Happens on band-limited audio, e.g. an 8 kHz source.
+_F32_RESOLUTION_400 = 2e-3
+
+
+def log_mel_400(y: np.ndarray, sr: int, resample: str = "soxr_hq") -> np.ndarray:
+    """PATS `audio/log_mel_400`: (frames, 64) float32."""
+    y16 = _to_16k(y, sr, resample)
+    n = 0 if len(y16) < 512 else 1 + (len(y16) - 512) // 160
+    out = np.empty((n, 64), np.float32)
+    if n == 0:
+        return out
+    win = _window(400)
+    mel = _mel_400()
+    resolution = _F32_RESOLUTION_400 * _band_weight_400()
+    # The 400-sample window sits centrally in each 512-sample frame, at offset 56.
+    frames = sliding_window_view(y16[56:], 400)[::160][:n]
+    for a in range(0, n, _CHUNK_400):
+        xw = frames[a:a + _CHUNK_400] * win
+        m = (mel @ np.abs(scipy.fft.rfft(xw, n=512, axis=-1, workers=1)).T).T
+        # By Parseval, the frame's L2 norm is the RMS of its 512-point spectrum.
+        rms = np.sqrt(np.einsum("ij,ij->i", xw, xw))
+        redo = np.flatnonzero((m < rms[:, None] * resolution).any(axis=1))
+        if redo.size:
+            xw64 = frames[a + redo].astype(np.float64) * _window(400, np.float64)
+            spec64 = np.abs(scipy.fft.rfft(xw64, n=512, axis=-1, workers=1))
+            m[redo] = (_mel_400(np.float64) @ spec64.T).T
+        out[a:a + _CHUNK_400] = m
+    out[out == 0] = 1e-6
+    return np.log(out, out=out)
+
+
+def log_mel_512(y: np.ndarray, sr: int) -> np.ndarray:
+    """PATS `audio/log_mel_512`: (frames, 128) float32 at the native rate."""
+    y = _as_mono(y)
+    n = 1 + len(y) // 512
+    # numpy's reflect padding also handles arrays shorter than the pad, as librosa 0.7 relied on.
+    ypad = np.pad(y, 1024, mode="reflect") if len(y) else np.zeros(2048, np.float32)
+    out = np.empty((n, 128), np.float32)
+    win = _window(2048)
+    mel = _mel(int(sr), 2048, 128, 0.0, sr / 2.0, "slaney")
+    frames = sliding_window_view(ypad, 2048)[::512][:n]
+    for a in range(0, n, _CHUNK_512):
+        spec = scipy.fft.rfft(frames[a:a + _CHUNK_512] * win, axis=-1, workers=1)
+        power = np.square(spec.real) + np.square(spec.imag)
+        out[a:a + _CHUNK_512] = (mel @ power.T).T
+    out[out == 0] = 1e-10
+    return np.log(out, out=out)
+
+
+def _subframe_energy(y16: np.ndarray, starts: np.ndarray, k: int) -> np.ndarray:
+    """Mean square of the k consecutive 160-sample sub-frames from each start; zeros past the end."""
+    e = np.zeros((len(starts), k))
+    offsets = SILENCE_SUBFRAME * np.arange(k + 1)
+    for a in range(0, len(starts), 1024):
+        s = starts[a:a + 1024]
+        lo, hi = s[0], s[-1] + offsets[-1]
+        seg = y16[lo:hi]
+        c = np.zeros(hi - lo + 1)
+        np.cumsum(np.square(seg, dtype=np.float64), out=c[1:len(seg) + 1])
+        c[len(seg) + 1:] = c[len(seg)]
+        edges = c[(s - lo)[:, None] + offsets]
+        e[a:a + 1024] = np.diff(edges, axis=1) / SILENCE_SUBFRAME
+    return e
+
+
+def silence(y: np.ndarray, sr: int, n_frames: int, fps: float = 15.0) -> np.ndarray:
+    """`audio/silence`: one flag per pose frame, 1 = silence, uint8."""
+    if not 0 < fps <= SILENCE_SR / SILENCE_SUBFRAME:
+        raise ValueError(f"fps must be in (0, {SILENCE_SR // SILENCE_SUBFRAME}], got {fps}")
+    if n_frames <= 0:
+        return np.zeros(0, np.uint8)
+    y16 = _to_16k(y, sr, "soxr_hq")
+    edges = np.round(np.arange(n_frames + 1) * (SILENCE_SR / fps)).astype(np.int64)
+    whole = np.diff(edges) // SILENCE_SUBFRAME
+    k = int(whole.max())
+    e = _subframe_energy(y16, edges[:-1], k)
+    e[np.arange(k) >= whole[:, None]] = 0.0
+    floor = 10.0 ** (SILENCE_FLOOR_DBFS / 10.0)
+    voiced = (e > floor) & (e > e.max() * 10.0 ** (-SILENCE_RANGE_DB / 10.0))
+    return (2 * voiced.sum(axis=1) <= whole).astype(np.uint8)
+
+
+def feature_params() -> dict:
+    """Everything that changes the feature values: both mel definitions, the silence rule, library versions."""
+    return {
+        "log_mel_400": dict(LOG_MEL_400),
+        "log_mel_512": dict(LOG_MEL_512),
+        "silence": dict(SILENCE_RULE),
+        "versions": {
+            "numpy": np.__version__,
+            "scipy": scipy.__version__,
+            "librosa": librosa.__version__,
+            "soxr": soxr.__version__,
+            "soundfile": sf.__version__,
+            "libsndfile": sf.__libsndfile_version__,
+        },
+    }

@@ -1,0 +1,109 @@
+"""Reading an ingested corpus: the manifest, the rejects, and any array of any interval."""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pandas as pd
+
+from . import shards
+from .vocab import Vocabulary
+
+
+class CorpusError(ValueError):
+    """A corpus folder that cannot be read, or a request for something it does not hold."""
+
+
+class Corpus:
+    """An ingested corpus folder: `manifest` (a DataFrame, one row per input row) and `read(interval_id, key)`."""
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        meta = self.path / shards.CORPUS_JSON
+        if not meta.is_file():
+            raise CorpusError(f"{self.path}: not a pats corpus (no {shards.CORPUS_JSON}; run `pats ingest` first)")
+        self.info: dict = json.loads(meta.read_text(encoding="utf-8"))
+        self.manifest: pd.DataFrame = pd.read_csv(
+            self.path / shards.MANIFEST, dtype={"interval_id": str, "speaker": str, "video": str, "dataset": str,
+                                                "split": str, "shard": str, "missing": str},
+            keep_default_na=False)
+        ok = self.manifest[self.manifest["status"] != "rejected"]
+        self._rows = {iid: i for i, iid in zip(ok.index, ok["interval_id"])}
+        self._files: dict[str, h5py.File] = {}
+        self._pid = os.getpid()
+
+    @property
+    def rejects(self) -> pd.DataFrame:
+        """Every rejection: row, interval_id, modality, file, code, reason, action."""
+        return pd.read_csv(self.path / shards.REJECTS, dtype=str, keep_default_na=False)
+
+    @property
+    def vocab(self) -> Vocabulary:
+        """The word vocabulary behind `text/tokens`."""
+        return Vocabulary.load(self.path / shards.VOCAB)
+
+    @property
+    def params(self) -> dict:
+        """The feature parameters and settings the corpus was made with."""
+        return self.info["params"]
+
+    def intervals(self) -> list[str]:
+        """Ids of every interval that was ingested (complete or with a modality missing)."""
+        return list(self._rows)
+
+    def row(self, interval_id: str) -> pd.Series:
+        """The manifest row of an ingested interval."""
+        try:
+            return self.manifest.loc[self._rows[interval_id]]
+        except KeyError:
+            raise CorpusError(f"{self.path}: no ingested interval {interval_id!r}") from None
+
+    def _file(self, name: str) -> h5py.File:
+        if os.getpid() != self._pid:  # a forked DataLoader worker must not share HDF5 handles
+            self._files, self._pid = {}, os.getpid()
+        if name not in self._files:
+            self._files[name] = h5py.File(self.path / shards.SHARDS_DIR / name, "r")
+        return self._files[name]
+
+    def read(self, interval_id: str, key: str, start: int = 0, stop: int | None = None) -> np.ndarray:
+        """Rows [start, stop) of array `key` (e.g. "pose/normalize") of one interval, as numpy."""
+        if key not in shards.KEYS:
+            raise CorpusError(f"unknown key {key!r}; keys are {', '.join(shards.KEYS)}")
+        row = self.row(interval_id)
+        group = shards.KEYS[key][0]
+        offset, length = int(row[f"{group}_offset"]), int(row[f"{group}_length"])
+        if length == 0 and shards.MODALITY[group] in str(row["missing"]).split(";"):
+            raise CorpusError(f"interval {interval_id!r} has no {shards.MODALITY[group]} (see rejects.csv)")
+        stop = length if stop is None else min(stop, length)
+        ds = self._file(row["shard"])[key]
+        window = slice(offset + start, offset + max(start, stop))
+        if h5py.check_string_dtype(ds.dtype):
+            return np.array(ds.asstr()[window], dtype=str)
+        return ds[window]
+
+    def words(self, interval_id: str) -> pd.DataFrame:
+        """The word table of an interval: word, start, end (s from the interval start), start_frame, end_frame."""
+        cols = ("word", "start", "end", "start_frame", "end_frame")
+        return pd.DataFrame({c: self.read(interval_id, f"text/words/{c}") for c in cols})
+
+    def summary(self) -> pd.DataFrame:
+        """Intervals, hours and pose frames per speaker and split, with a modality missing counted apart."""
+        ok = self.manifest[self.manifest["status"] != "rejected"]
+        table = ok.groupby(["speaker", "split"]).agg(
+            intervals=("interval_id", "size"), hours=("duration", lambda d: d.sum() / 3600),
+            frames=("n_frames", "sum"), partial=("status", lambda s: int((s == "partial").sum())))
+        return table.reset_index()
+
+    def close(self) -> None:
+        """Close the open shard files."""
+        for f in self._files.values():
+            f.close()
+        self._files = {}
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state["_files"] = {}
+        return state

@@ -1,0 +1,204 @@
+"""Per-interval extraction: one interval's raw files (OpenPose JSON, audio, words) into aligned arrays."""
+from __future__ import annotations
+
+import hashlib
+import os
+from dataclasses import asdict, dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from . import alignment, audio, openpose, pose, transcripts
+from . import skeleton as sk
+from .raw import Task
+from .rejects import Reject
+
+#: Word times of a per-interval transcript may overrun the interval by this much before it is rejected.
+WORD_TOLERANCE = 0.1
+
+
+@dataclass(frozen=True)
+class Settings:
+    """What changes the arrays of an interval, beyond its files."""
+
+    pattern: str = openpose.DEFAULT_PATTERN
+    min_detected: float = 0.5
+    resample: str = "soxr_hq"
+
+    def as_dict(self) -> dict:
+        """The settings as plain JSON values."""
+        return asdict(self)
+
+
+@dataclass
+class Extracted:
+    """One interval's record (manifest fields, sources, rejections) and arrays keyed by shard key."""
+
+    record: dict
+    arrays: dict[str, np.ndarray] = field(default_factory=dict)
+    rejects: list[Reject] = field(default_factory=list)
+
+
+@lru_cache(maxsize=64)
+def _file_digest(path: str, size: int, mtime_ns: int) -> str:
+    h = hashlib.blake2b(digest_size=16)
+    with open(path, "rb") as f:
+        while block := f.read(1 << 20):
+            h.update(block)
+    return h.hexdigest()
+
+
+def file_digest(path: str | os.PathLike) -> str:
+    """Content hash of a file, computed once per process for an unchanged file."""
+    st = os.stat(path)
+    return _file_digest(str(path), st.st_size, st.st_mtime_ns)
+
+
+class _Rejector:
+    def __init__(self, task: Task, out: list[Reject]):
+        self.task, self.out = task, out
+
+    def __call__(self, modality: str, file: str, code: str, reason: str, action: str) -> None:
+        self.out.append(Reject(self.task.row, self.task.interval_id, modality, file, code, reason, action))
+
+
+def _pose(task: Task, raw: Path, settings: Settings, reject: _Rejector, sources: list) -> dict | None:
+    folder = os.path.relpath(task.keypoints, raw)
+    try:
+        index = openpose.index_frames(task.keypoints, settings.pattern)
+    except openpose.OpenPoseError as exc:
+        reject("pose", folder, "keypoints_missing", str(exc), "interval rejected")
+        return None
+    lo, hi = alignment.source_frame_range(task.start, task.end, task.fps)
+    positions = index.between(lo, hi)
+    core_lo = int(np.ceil(task.start * task.fps - 1e-6))
+    core_hi = int(np.ceil(task.end * task.fps - 1e-6))  # frames core_lo .. core_hi-1 lie in [start, end)
+    numbers = index.numbers[positions.start : positions.stop]
+    expected = core_hi - core_lo
+    if not ((numbers >= core_lo) & (numbers < core_hi)).any():
+        reject("pose", folder, "keypoints_missing",
+               f"no frame files for source frames {core_lo}-{core_hi - 1} ({task.start:.3f}-{task.end:.3f} s "
+               f"at {task.fps:g} fps) matching {settings.pattern!r}", "interval rejected")
+        return None
+    digest = hashlib.blake2b(digest_size=16)
+    people = []
+    for i in positions:
+        path = index.path(i)
+        try:
+            kp, data = openpose.read_frame(path)
+            digest.update(index.names[i].encode() + b"\x00" + data)
+        except openpose.OpenPoseError as exc:
+            reject("pose", os.path.relpath(path, raw), "json_invalid", str(exc).split(": ", 1)[-1], "frame dropped")
+            kp = np.zeros((0, sk.N_JOINTS, 3), np.float32)
+        people.append(kp)
+    sources.append({"role": "keypoints", "path": folder, "frames": [int(numbers[0]), int(numbers[-1])],
+                    "digest": digest.hexdigest()})
+    tracked = openpose.track_speaker(people)
+    core = (numbers >= core_lo) & (numbers < core_hi)
+    seen = int((tracked[core, :, 2].max(axis=1) > 0).sum())
+    if seen < settings.min_detected * expected or seen == 0:
+        reason = (f"nobody is detected in any of the {expected} frames" if seen == 0 else
+                  f"a person is detected in only {seen} of {expected} frames, fewer than {settings.min_detected:.0%}")
+        reject("pose", folder, "no_person", reason, "interval rejected")
+        return None
+    for j, name in ((sk.NECK, "neck"), (sk.RSHOULDER, "right shoulder")):
+        if not (tracked[:, j, 2] > 0).any():
+            reject("pose", folder, "pose_unusable", f"the {name} is never detected, so the pose cannot be "
+                   "normalised", "interval rejected")
+            return None
+    times = numbers / task.fps
+    filled = pose.fill_missing(times, tracked)
+    n = alignment.n_pose_frames(task.duration)
+    kp = pose.resample(times, filled, alignment.pose_times(task.start, n))
+    data, conf = pose.to_pats(kp)
+    return {"pose/data": data, "pose/normalize": pose.normalize(data), "pose/confidence": conf}
+
+
+def _audio(task: Task, raw: Path, settings: Settings, n: int, reject: _Rejector, sources: list,
+           record: dict) -> dict | None:
+    if task.audio is None:
+        reject("audio", "", "audio_missing", f"no audio file audio/{task.interval_id}.* or audio/{task.video}.*",
+               "modality missing")
+        return None
+    path = raw / task.audio.path
+    try:
+        y, sr = audio.read_segment(path, task.audio.offset, task.duration)
+        sources.append({"role": "audio", "path": task.audio.path, "offset": task.audio.offset,
+                        "digest": file_digest(path)})
+        out = {
+            "audio/log_mel_400": audio.log_mel_400(y, sr, resample=settings.resample),
+            "audio/log_mel_512": audio.log_mel_512(y, sr),
+            "audio/silence": audio.silence(y, sr, n, alignment.FPS),
+        }
+    except (audio.AudioError, OSError) as exc:
+        reject("audio", task.audio.path, "audio_undecodable", str(exc).replace(str(path) + ": ", ""),
+               "modality missing")
+        return None
+    record["audio_sr"] = sr
+    return out
+
+
+def _text(task: Task, raw: Path, n: int, reject: _Rejector, sources: list) -> dict | None:
+    if task.transcript is None:
+        words = transcripts.Words.empty()
+    else:
+        path = raw / task.transcript.path
+        try:
+            words = transcripts.read_words(path)
+            sources.append({"role": "transcript", "path": task.transcript.path, "offset": task.transcript.offset,
+                            "digest": file_digest(path)})
+        except (transcripts.TranscriptError, OSError) as exc:
+            reject("text", task.transcript.path, "transcript_unreadable", str(exc).replace(str(path) + ": ", ""),
+                   "modality missing")
+            return None
+        if task.transcript.per_interval:
+            bad = (words.start < -WORD_TOLERANCE) | (words.end > task.duration + WORD_TOLERANCE)
+            if bad.any():
+                i = int(np.argmax(bad))
+                reject("text", task.transcript.path, "words_out_of_range",
+                       f"{int(bad.sum())} word(s) lie outside the interval's 0-{task.duration:.3f} s, e.g. "
+                       f"{words.word[i]!r} at {words.start[i]:.3f}-{words.end[i]:.3f} s", "modality missing")
+                return None
+        else:
+            words = words.select_by_end(task.start, task.end).shifted(-task.start)
+    start_frame, end_frame = alignment.word_frames(words.start, n)
+    return {
+        "text/words/word": words.word.astype(object),
+        "text/words/start": words.start.astype(np.float64),
+        "text/words/end": words.end.astype(np.float64),
+        "text/words/start_frame": start_frame,
+        "text/words/end_frame": end_frame,
+    }
+
+
+def extract(task: Task, raw: Path, settings: Settings) -> Extracted:
+    """Compute every modality of one interval; a bad modality is recorded and left out, never raised.
+
+    `text/tokens` needs the corpus vocabulary and is added by ingest from the word arrays.
+    """
+    rejects: list[Reject] = []
+    reject = _Rejector(task, rejects)
+    sources: list[dict] = []
+    n = alignment.n_pose_frames(task.duration)
+    record = {
+        "row": task.row, "interval_id": task.interval_id, "speaker": task.speaker, "video": task.video,
+        "dataset": task.dataset, "split": task.dataset, "start": task.start, "end": task.end,
+        "duration": task.duration, "fps_source": task.fps, "n_frames": n, "audio_sr": 0, "sources": sources,
+    }
+    arrays: dict[str, np.ndarray] = {}
+    pose_arrays = _pose(task, raw, settings, reject, sources)
+    if pose_arrays is None:
+        record.update(status="rejected", missing="pose;audio;text", n_frames=0)
+    else:
+        arrays.update(pose_arrays)
+        missing = []
+        for modality, part in (("audio", _audio(task, raw, settings, n, reject, sources, record)),
+                               ("text", _text(task, raw, n, reject, sources))):
+            if part is None:
+                missing.append(modality)
+            else:
+                arrays.update(part)
+        record.update(status="partial" if missing else "ok", missing=";".join(missing))
+    record["rejects"] = [asdict(r) for r in rejects]
+    return Extracted(record, arrays, rejects)

@@ -1,0 +1,221 @@
+"""Ingest: a raw corpus into HDF5 shards plus a manifest, in parallel, resumable, deterministic."""
+from __future__ import annotations
+
+import hashlib
+import json
+import multiprocessing as mp
+import os
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import pandas as pd
+
+from . import __version__, alignment, audio, pose, shards, transcripts
+from .extract import Extracted, Settings, extract
+from .raw import RawCorpus, Task
+from .rejects import Reject
+from .rejects import table as rejects_table
+from .vocab import Vocabulary
+
+#: Intervals of one speaker are packed into shards of about this many seconds: the 251 h of PATS make ~300 files.
+SHARD_SECONDS = 3600.0
+
+
+class IngestError(RuntimeError):
+    """Ingest stopped: a rejection under --strict, or an output folder that cannot be written."""
+
+
+@dataclass
+class Summary:
+    """What an ingest run did; every row of the input table is in exactly one of ok, partial, rejected."""
+
+    rows: int = 0
+    ok: int = 0
+    partial: int = 0
+    rejected: int = 0
+    frames: int = 0
+    audio_seconds: float = 0.0
+    shards_written: int = 0
+    shards_reused: int = 0
+    seconds: float = 0.0
+    rejects: list[Reject] = field(default_factory=list)
+
+    def lines(self) -> list[str]:
+        """The closing summary, for people."""
+        return [
+            f"rows in the interval table: {self.rows}",
+            f"intervals ingested: {self.ok + self.partial} ({self.ok} complete, {self.partial} with a modality missing)",
+            f"rejected: {self.rejected} intervals or rows; {len(self.rejects)} rejection(s) in rejects.csv",
+            f"pose frames: {self.frames} ({self.frames / 15 / 3600:.2f} h at 15 fps); audio: {self.audio_seconds / 3600:.2f} h",
+            f"shards: {self.shards_written} written, {self.shards_reused} already complete (resumed)",
+            f"time: {self.seconds:.1f} s",
+        ]
+
+
+def feature_params(settings: Settings) -> dict:
+    """Everything that determines the arrays: schema, feature parameters and extraction settings."""
+    return {
+        "schema_version": shards.SCHEMA_VERSION,
+        "pose": {"fps": 15, "ref_len": pose.REF_LEN, "layout": "x block then y block; neck absolute"},
+        "audio": audio.feature_params(),
+        "settings": settings.as_dict(),
+    }
+
+
+def plan_shards(tasks: list[Task], shard_seconds: float = SHARD_SECONDS) -> list[tuple[str, list[Task]]]:
+    """Deterministic shard assignment: per speaker, in (video, start) order, about shard_seconds each."""
+    ordered = sorted(tasks, key=lambda t: (t.speaker, t.video, t.start, t.row))
+    plan: list[tuple[str, list[Task]]] = []
+    current: list[Task] = []
+    total = 0.0
+    for task in ordered:
+        if current and (task.speaker != current[0].speaker or total >= shard_seconds):
+            plan.append((f"{len(plan):05d}.h5", current))
+            current, total = [], 0.0
+        current.append(task)
+        total += task.duration
+    if current:
+        plan.append((f"{len(plan):05d}.h5", current))
+    return plan
+
+
+def _digest(obj: object) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:32]
+
+
+# Worker state, set once per process by the pool initialiser.
+_STATE: dict = {}
+
+
+def _init(raw: str, settings: Settings) -> None:
+    _STATE.update(raw=Path(raw), settings=settings)
+
+
+def _work(task: Task) -> Extracted:
+    return extract(task, _STATE["raw"], _STATE["settings"])
+
+
+def _words_of(path: str) -> list[str]:
+    try:
+        return transcripts.read_words(path).word.tolist()
+    except (transcripts.TranscriptError, OSError):
+        return []  # reported by the interval that uses it
+
+
+@contextmanager
+def _mapper(jobs: int, raw: Path, settings: Settings) -> Iterator[Callable]:
+    """An ordered map, in this process for one job, else over a pool of `jobs` worker processes."""
+    if jobs <= 1:
+        _init(str(raw), settings)
+        yield map
+        return
+    with mp.get_context("spawn").Pool(jobs, initializer=_init, initargs=(str(raw), settings)) as pool:
+        yield lambda fn, items: pool.imap(fn, items, chunksize=1)
+
+
+def _add_tokens(result: Extracted, vocab: Vocabulary) -> None:
+    arrays = result.arrays
+    if "text/words/word" in arrays:
+        ids = vocab.ids(arrays["text/words/word"].tolist())
+        arrays["text/tokens"] = alignment.frame_tokens(
+            ids, arrays["text/words/start_frame"], arrays["text/words/end_frame"], result.record["n_frames"])
+
+
+def _reusable(shard_dir: Path, digests: dict[str, str]) -> dict[str, list[dict]]:
+    """Records of the complete shards made from exactly this plan; every other file in the folder is stale."""
+    records: dict[str, list[dict]] = {}
+    for path in sorted(shard_dir.iterdir()):
+        if path.name in digests:
+            try:
+                attrs, recs = shards.read_shard_index(path)
+                if attrs.get("plan_digest") == digests[path.name]:
+                    records[path.name] = recs
+                    continue
+            except (OSError, KeyError, ValueError):
+                pass
+        path.unlink()
+    return dict(sorted(records.items()))
+
+
+def ingest(raw: str | os.PathLike, out: str | os.PathLike, jobs: int | None = None, strict: bool = False,
+           settings: Settings | None = None, fps: float | None = None, shard_seconds: float = SHARD_SECONDS,
+           progress: Callable[[int, int], None] | None = None) -> Summary:
+    """Ingest the raw corpus `raw` into the corpus folder `out`; re-running resumes where a run stopped."""
+    t0 = time.perf_counter()
+    settings = settings or Settings()
+    jobs = max(1, jobs or len(os.sched_getaffinity(0)))
+    raw, out = Path(raw), Path(out)
+    corpus = RawCorpus(raw, settings.pattern, fps)
+    tasks, row_rejects = corpus.plan()
+    if strict and row_rejects:
+        raise IngestError(row_rejects[0].message())
+    shard_dir = out / shards.SHARDS_DIR
+    try:
+        shard_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise IngestError(f"{out}: cannot create the output folder ({exc.strerror})") from None
+
+    with _mapper(jobs, raw, settings) as pmap:
+        files = sorted({str(raw / t.transcript.path) for t in tasks if t.transcript is not None})
+        vocab = Vocabulary.build(w for words in pmap(_words_of, files) for w in words)
+        params = feature_params(settings)
+        plan = plan_shards(tasks, shard_seconds)
+        digests = {name: _digest([params, vocab.digest(), [asdict(t) for t in group]]) for name, group in plan}
+        records = _reusable(shard_dir, digests)
+        summary = Summary(rows=len(corpus.table), shards_reused=len(records))
+        pending = [(name, group) for name, group in plan if name not in records]
+        done, total = len(tasks) - sum(len(g) for _, g in pending), len(tasks)
+        if progress:
+            progress(done, total)
+        results = pmap(_work, [t for _, group in pending for t in group])
+        writer = None
+        try:
+            for name, group in pending:
+                writer = shards.ShardWriter(shard_dir / name, {"plan_digest": digests[name], "params": params,
+                                                               "pats_version": __version__})
+                stored = []
+                for _ in group:
+                    result = next(results)
+                    if strict and result.rejects:
+                        raise IngestError(result.rejects[0].message())
+                    _add_tokens(result, vocab)
+                    stored.append(writer.add(result.record, result.arrays))
+                    done += 1
+                    if progress:
+                        progress(done, total)
+                writer.close()
+                writer = None
+                records[name] = stored
+                summary.shards_written += 1
+        except OSError as exc:
+            raise IngestError(f"{out}: writing a shard failed ({exc}); finished shards are kept, "
+                              "re-run to resume") from None
+        finally:
+            if writer is not None:
+                writer.abort()
+
+    rows = [dict(r, shard=name) for name, recs in records.items() for r in recs]
+    for r in row_rejects:
+        rows.append({"row": r.row, "interval_id": r.interval_id, "status": "rejected", "missing": "pose;audio;text",
+                     "shard": "", "n_frames": 0})
+    manifest = shards.manifest_frame(rows)
+    all_rejects = row_rejects + [Reject(**d) for rec in rows for d in rec.get("rejects", [])]
+    vocab.save(out / shards.VOCAB)
+    shards.write_csv_atomic(rejects_table(all_rejects), out / shards.REJECTS)
+    shards.write_csv_atomic(manifest, out / shards.MANIFEST)
+    shards.write_text_atomic(json.dumps({
+        "format": "pats-corpus", "schema_version": shards.SCHEMA_VERSION, "pats_version": __version__,
+        "source_table": corpus.table_path.name, "params": params, "vocab_digest": vocab.digest(),
+        "shards": [name for name, _ in plan], "intervals": int((manifest["status"] != "rejected").sum()),
+    }, indent=2, sort_keys=True) + "\n", out / shards.CORPUS_JSON)
+
+    counts = manifest["status"].value_counts()
+    summary.ok, summary.partial, summary.rejected = (int(counts.get(k, 0)) for k in ("ok", "partial", "rejected"))
+    summary.frames = int(manifest["n_frames"].fillna(0).sum())
+    summary.audio_seconds = float(manifest.loc[manifest["log_mel_400_length"] > 0, "duration"].sum())
+    summary.rejects = all_rejects
+    summary.seconds = time.perf_counter() - t0
+    return summary

@@ -1,0 +1,205 @@
+"""OpenPose JSON parsing: per-frame files of any OpenPose version into PATS-ordered keypoint arrays."""
+from __future__ import annotations
+
+import fnmatch
+import os
+import re
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import simdjson
+
+from . import skeleton as sk
+
+DEFAULT_PATTERN = "*_keypoints.json"
+
+# Key names of OpenPose >= 1.2 first, then the older names without the `_2d` suffix (1.0, 1.1).
+_BODY_KEYS = ("pose_keypoints_2d", "pose_keypoints")
+_HAND_KEYS = (
+    ("hand_left_keypoints_2d", "hand_left_keypoints"),
+    ("hand_right_keypoints_2d", "hand_right_keypoints"),
+)
+_HAND_SLOTS = (sk.LEFT_HAND, sk.RIGHT_HAND)
+_BODY_INDEX = {name: np.asarray(idx) for name, idx in sk.OPENPOSE_BODY.items()}
+_PARSER = simdjson.Parser()
+
+
+class OpenPoseError(ValueError):
+    """An OpenPose file that cannot be used; the message names the file and the problem."""
+
+
+def _numbers(person, keys: tuple[str, ...], path: str) -> np.ndarray | None:
+    for key in keys:
+        if key in person:
+            try:
+                return np.frombuffer(person[key].as_buffer(of_type="d"), dtype=np.float64)
+            except (TypeError, AttributeError):
+                raise OpenPoseError(f"{path}: '{key}' is not a flat list of numbers") from None
+    return None
+
+
+def _person(person, path: str) -> np.ndarray:
+    out = np.zeros((sk.N_JOINTS, 3), dtype=np.float32)
+    body = _numbers(person, _BODY_KEYS, path)
+    if body is None:
+        raise OpenPoseError(f"{path}: a person has no 'pose_keypoints_2d'")
+    model = sk.OPENPOSE_BODY_SIZE.get(body.size // 3) if body.size % 3 == 0 else None
+    if model is None:
+        raise OpenPoseError(
+            f"{path}: body keypoints hold {body.size} numbers; expected 75 (BODY_25) or 54 (COCO-18)"
+        )
+    out[: len(sk.BODY)] = body.reshape(-1, 3)[_BODY_INDEX[model]]
+    for keys, slots in zip(_HAND_KEYS, _HAND_SLOTS):
+        hand = _numbers(person, keys, path)
+        if hand is None or hand.size == 0:
+            continue  # no hand model run, or nothing detected
+        if hand.size != 3 * sk.OPENPOSE_HAND_SIZE:
+            raise OpenPoseError(f"{path}: '{keys[0]}' holds {hand.size} numbers; expected 63")
+        out[slots[0] : slots[-1] + 1] = hand.reshape(-1, 3)
+    return out
+
+
+def parse_frame(data: bytes, path: str = "<bytes>") -> np.ndarray:
+    """Parse one OpenPose frame file into an array (people, 52, 3) of x, y, confidence in PATS joint order."""
+    global _PARSER
+    try:
+        persons = _parse(data, path)
+    except OpenPoseError:
+        # The exception's traceback keeps elements of the document alive, and simdjson refuses to reuse a
+        # parser while any exist: start a fresh parser rather than hold the traceback's references.
+        _PARSER = simdjson.Parser()
+        raise
+    if not persons:
+        return np.zeros((0, sk.N_JOINTS, 3), dtype=np.float32)
+    kp = np.stack(persons)
+    if not np.isfinite(kp).all():
+        raise OpenPoseError(f"{path}: keypoints hold NaN or infinite values")
+    return kp
+
+
+def _parse(data: bytes, path: str) -> list[np.ndarray]:
+    try:
+        doc = _PARSER.parse(data)
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise OpenPoseError(f"{path}: not valid JSON ({str(exc).split(':')[0]})") from None
+    if not isinstance(doc, simdjson.Object) or "people" not in doc:
+        raise OpenPoseError(f"{path}: not an OpenPose file (no 'people' list)")
+    people = doc["people"]
+    if not isinstance(people, simdjson.Array):
+        raise OpenPoseError(f"{path}: 'people' is not a list")
+    persons = []
+    for person in people:
+        if not isinstance(person, simdjson.Object):
+            raise OpenPoseError(f"{path}: an entry of 'people' is not an object")
+        persons.append(_person(person, path))
+    return persons  # the document's elements die with this frame, so the parser can be reused
+
+
+def read_frame(path: str | os.PathLike) -> tuple[np.ndarray, bytes]:
+    """Read and parse one frame file; returns the keypoints and the raw bytes (for checksums)."""
+    try:
+        with open(path, "rb") as f:
+            data = f.read()
+    except OSError as exc:
+        raise OpenPoseError(f"{path}: cannot be read ({exc.strerror})") from None
+    return parse_frame(data, str(path)), data
+
+
+_LAST_INT = re.compile(r"(\d+)(?!.*\d)")
+
+
+def _glob_to_regex(pattern: str) -> re.Pattern:
+    # The frame number is the last run of digits in the text matched by the pattern's wildcards.
+    return re.compile(fnmatch.translate(pattern))
+
+
+@dataclass(frozen=True)
+class FrameIndex:
+    """The frame files of one video folder, sorted by frame number."""
+
+    folder: str
+    numbers: np.ndarray  # int64, sorted, unique
+    names: tuple[str, ...]
+
+    def path(self, i: int) -> str:
+        """Full path of the i-th frame file."""
+        return os.path.join(self.folder, self.names[i])
+
+    def between(self, lo: int, hi: int) -> range:
+        """Positions of the frames whose numbers lie in [lo, hi]."""
+        a = int(np.searchsorted(self.numbers, lo, side="left"))
+        b = int(np.searchsorted(self.numbers, hi, side="right"))
+        return range(a, b)
+
+
+@lru_cache(maxsize=16)
+def _index(folder: str, pattern: str, mtime_ns: int) -> FrameIndex:
+    regex = _glob_to_regex(pattern)
+    suffix = pattern.rsplit("*", 1)[1] if "*" in pattern else ""
+    found: dict[int, str] = {}
+    with os.scandir(folder) as it:
+        for entry in it:
+            name = entry.name
+            if not regex.match(name):
+                continue
+            m = _LAST_INT.search(name[: len(name) - len(suffix)])
+            if m is None:
+                continue
+            n = int(m.group(1))
+            # Two files claiming one frame number: keep the first name in sorted order, deterministically.
+            if n not in found or name < found[n]:
+                found[n] = name
+    numbers = np.array(sorted(found), dtype=np.int64)
+    return FrameIndex(folder, numbers, tuple(found[int(n)] for n in numbers))
+
+
+def index_frames(folder: str | os.PathLike, pattern: str = DEFAULT_PATTERN) -> FrameIndex:
+    """List the frame files of a video folder matching `pattern`, with frame numbers taken from the names."""
+    folder = str(folder)
+    try:
+        mtime = os.stat(folder).st_mtime_ns
+    except OSError as exc:
+        raise OpenPoseError(f"{folder}: keypoint folder cannot be read ({exc.strerror})") from None
+    return _index(folder, pattern, mtime)
+
+
+def track_speaker(people: list[np.ndarray]) -> np.ndarray:
+    """Pick one person per frame: seeded by the most confident upper body, then the nearest neck frame to frame.
+
+    `people[f]` is (P_f, 52, 3); the result is (F, 52, 3), all zeros where a frame has nobody.
+    """
+    n = len(people)
+    out = np.zeros((n, sk.N_JOINTS, 3), dtype=np.float32)
+    upper = list(sk.UPPER_BODY)
+    scores = [p[:, upper, 2].sum(axis=1) if len(p) else np.zeros(0) for p in people]
+    best = [float(s.max()) if len(s) else -1.0 for s in scores]
+    seed = int(np.argmax(best)) if n else 0
+    if n == 0 or best[seed] < 0:
+        return out
+    out[seed] = people[seed][int(np.argmax(scores[seed]))]
+    for order in (range(seed + 1, n), range(seed - 1, -1, -1)):
+        ref = _centre(out[seed])
+        for f in order:
+            cands = people[f]
+            if len(cands) == 0:
+                continue
+            if len(cands) == 1 or ref is None:
+                pick = int(np.argmax(scores[f]))
+            else:
+                dist = [np.inf if (c := _centre(p)) is None else float(np.hypot(*(c - ref))) for p in cands]
+                pick = int(np.argmin(dist)) if np.isfinite(min(dist)) else int(np.argmax(scores[f]))
+            out[f] = cands[pick]
+            centre = _centre(out[f])
+            ref = ref if centre is None else centre
+    return out
+
+
+def _centre(person: np.ndarray) -> np.ndarray | None:
+    """The neck if detected, else the mean of the detected upper-body joints, else None."""
+    if person[sk.NECK, 2] > 0:
+        return person[sk.NECK, :2].astype(np.float64)
+    seen = person[list(sk.UPPER_BODY)]
+    seen = seen[seen[:, 2] > 0]
+    return seen[:, :2].mean(axis=0).astype(np.float64) if len(seen) else None
+

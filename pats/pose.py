@@ -1,0 +1,98 @@
+"""Pose frames: gap filling, resampling by time, the PATS (T, 104) layout and shoulder normalisation."""
+from __future__ import annotations
+
+import numpy as np
+
+from . import skeleton as sk
+
+#: `pose/normalize` scales every frame so that the neck-to-right-shoulder length is this many pixels.
+REF_LEN: float = 167.0
+
+
+def fill_missing(times: np.ndarray, kp: np.ndarray) -> np.ndarray:
+    """Fill keypoints of confidence 0 by linear interpolation over time, their confidence kept at 0.
+
+    `kp` is (F, 52, 3) at `times` (F,). Before the first and after the last detection a joint holds its
+    nearest detected position; a joint never detected takes its parent's filled position.
+    """
+    out = kp.astype(np.float64, copy=True)
+    never: list[int] = []
+    for j in range(sk.N_JOINTS):
+        seen = out[:, j, 2] > 0
+        if seen.all():
+            continue
+        if not seen.any():
+            never.append(j)
+            continue
+        for c in (0, 1):
+            out[~seen, j, c] = np.interp(times[~seen], times[seen], out[seen, j, c])
+        out[~seen, j, 2] = 0.0
+    for j in never:  # parents precede children in the PATS order, so one pass suffices
+        parent = sk.PARENTS[j]
+        out[:, j, :2] = out[:, parent, :2] if parent >= 0 else 0.0
+        out[:, j, 2] = 0.0
+    return out
+
+
+def resample(times: np.ndarray, kp: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Resample filled keypoints (F, 52, 3) from `times` to `target` times by linear interpolation.
+
+    A resampled confidence is the interpolated confidence, or 0 where either bracketing source frame
+    has confidence 0 (a value made up by filling stays marked as such). Targets outside the source
+    times hold the edge frame, with confidence 0 unless within half a source frame of it.
+    """
+    f = len(times)
+    if f == 1:
+        out = np.repeat(kp[:1], len(target), axis=0)
+        return out
+    hi = np.clip(np.searchsorted(times, target, side="right"), 1, f - 1)
+    lo = hi - 1
+    w = ((target - times[lo]) / (times[hi] - times[lo]))[:, None]
+    inside = (w >= 0) & (w <= 1)
+    w = np.clip(w, 0.0, 1.0)
+    out = kp[lo] * (1 - w[:, :, None]) + kp[hi] * w[:, :, None]
+    conf_lo, conf_hi = kp[lo, :, 2], kp[hi, :, 2]
+    # A bracket frame only counts when it carries weight: an exact hit on a frame ignores its neighbour.
+    zero = ((conf_lo <= 0) & (w < 1)) | ((conf_hi <= 0) & (w > 0))
+    out[:, :, 2] = np.where(zero, 0.0, out[:, :, 2])
+    step = np.median(np.diff(times))
+    outside = ~inside[:, 0] & (np.minimum(np.abs(target - times[0]), np.abs(target - times[-1])) > step / 2)
+    out[outside, :, 2] = 0.0
+    return out
+
+
+def to_pats(kp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(T, 52, 3) absolute keypoints to `pose/data` and `pose/confidence`, each (T, 104) float32.
+
+    `pose/data` is the x block then the y block; the neck keeps its absolute position, every other
+    joint is relative to the neck. `pose/confidence` holds the 52 confidences twice (x half, y half).
+    """
+    xy = kp[:, :, :2].astype(np.float64)
+    rel = xy - xy[:, sk.NECK : sk.NECK + 1]
+    rel[:, sk.NECK] = xy[:, sk.NECK]
+    data = np.concatenate([rel[:, :, 0], rel[:, :, 1]], axis=1)
+    conf = np.concatenate([kp[:, :, 2], kp[:, :, 2]], axis=1)
+    return data.astype(np.float32), conf.astype(np.float32)
+
+
+def from_pats(data: np.ndarray) -> np.ndarray:
+    """`pose/data` (T, 104) back to absolute pixel positions (T, 52, 2)."""
+    xy = np.stack([data[:, : sk.N_JOINTS], data[:, sk.N_JOINTS :]], axis=-1).astype(np.float64)
+    neck = xy[:, sk.NECK : sk.NECK + 1].copy()
+    xy += neck
+    xy[:, sk.NECK] = neck[:, 0]
+    return xy
+
+
+def normalize(data: np.ndarray, ref_len: float = REF_LEN) -> np.ndarray:
+    """`pose/normalize`: every frame of `pose/data` scaled so that neck-to-right-shoulder is `ref_len`, neck unchanged.
+
+    A frame whose right shoulder sits exactly on the neck cannot be scaled and is left unscaled.
+    """
+    d = data.astype(np.float64)
+    length = np.hypot(d[:, sk.RSHOULDER], d[:, sk.N_JOINTS + sk.RSHOULDER])
+    ratio = np.divide(ref_len, length, out=np.ones_like(length), where=length > 0)
+    out = d * ratio[:, None]
+    neck = [sk.NECK, sk.N_JOINTS + sk.NECK]
+    out[:, neck] = d[:, neck]
+    return out.astype(data.dtype)

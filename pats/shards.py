@@ -1,0 +1,156 @@
+"""HDF5 shards: many intervals per file, written atomically, and the corpus manifest derived from them."""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pandas as pd
+
+SCHEMA_VERSION = 1
+SHARDS_DIR = "shards"
+MANIFEST, REJECTS, CORPUS_JSON, VOCAB = "manifest.csv", "rejects.csv", "corpus.json", "vocab.txt"
+_INDEX = "index.json"
+_STR = h5py.string_dtype("utf-8")
+
+#: Every array key of a shard: (group sharing offsets, shape of one row, dtype, rows per chunk).
+#: Arrays of one group have the same length for every interval and one offset column in the manifest.
+KEYS: dict[str, tuple[str, tuple[int, ...], object, int]] = {
+    "pose/data": ("pose", (104,), np.float32, 128),
+    "pose/normalize": ("pose", (104,), np.float32, 128),
+    "pose/confidence": ("pose", (104,), np.float32, 128),
+    "audio/log_mel_400": ("log_mel_400", (64,), np.float32, 512),
+    "audio/log_mel_512": ("log_mel_512", (128,), np.float32, 256),
+    "audio/silence": ("silence", (), np.uint8, 4096),
+    "text/tokens": ("tokens", (), np.int32, 4096),
+    "text/words/word": ("words", (), _STR, 1024),
+    "text/words/start": ("words", (), np.float64, 1024),
+    "text/words/end": ("words", (), np.float64, 1024),
+    "text/words/start_frame": ("words", (), np.int32, 1024),
+    "text/words/end_frame": ("words", (), np.int32, 1024),
+}
+GROUPS: tuple[str, ...] = tuple(dict.fromkeys(g for g, *_ in KEYS.values()))
+#: The modality each group belongs to; a missing modality leaves all its groups empty.
+MODALITY: dict[str, str] = {
+    "pose": "pose", "log_mel_400": "audio", "log_mel_512": "audio", "silence": "audio",
+    "tokens": "text", "words": "text",
+}
+#: Manifest columns, in order. `<group>_offset` / `<group>_length` locate each group's rows in the shard.
+MANIFEST_COLUMNS: tuple[str, ...] = (
+    "row", "interval_id", "speaker", "video", "dataset", "split", "start", "end", "duration", "status",
+    "missing", "shard", "n_frames", "fps_source", "audio_sr",
+) + tuple(f"{g}_{k}" for g in GROUPS for k in ("offset", "length"))
+
+
+def checksum(array: np.ndarray) -> str:
+    """A short content hash of an array (strings hashed as UTF-8, NUL-separated)."""
+    if array.dtype.kind in "OUS":
+        data = "\x00".join(str(x) for x in array.tolist()).encode()
+    else:
+        data = np.ascontiguousarray(array).tobytes()
+    return hashlib.blake2b(data, digest_size=16).hexdigest()
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+class ShardWriter:
+    """Appends intervals to a new shard; the file appears under its final name only when complete."""
+
+    def __init__(self, path: str | os.PathLike, attrs: dict):
+        self.path = Path(path)
+        self.tmp = self.path.with_name(f".{self.path.name}.partial")
+        self.tmp.unlink(missing_ok=True)
+        self._h5 = h5py.File(self.tmp, "w", libver=("v110", "v110"))
+        for name, value in attrs.items():
+            self._h5.attrs[name] = value if not isinstance(value, dict) else json.dumps(value, sort_keys=True)
+        self._h5.attrs["schema_version"] = SCHEMA_VERSION
+        self._sizes = {g: 0 for g in GROUPS}
+        for key, (_, shape, dtype, chunk) in KEYS.items():
+            self._h5.create_dataset(key, shape=(0,) + shape, maxshape=(None,) + shape, dtype=dtype,
+                                    chunks=(chunk,) + shape, track_times=False)
+        self._records: list[dict] = []
+
+    def add(self, record: dict, arrays: dict[str, np.ndarray]) -> dict:
+        """Append one interval's arrays (any subset of KEYS; absent groups get length 0); returns the record stored."""
+        record = dict(record)
+        sums = {}
+        for group in GROUPS:
+            keys = [k for k, v in KEYS.items() if v[0] == group]
+            present = [k for k in keys if k in arrays]
+            if present and len(present) != len(keys):
+                raise ValueError(f"group {group!r} needs all of {keys}, got {present}")
+            n = len(arrays[present[0]]) if present else 0
+            offset = self._sizes[group]
+            for key in present:
+                a = np.asarray(arrays[key])
+                if len(a) != n:
+                    raise ValueError(f"{key}: {len(a)} rows, expected {n} like the rest of group {group!r}")
+                ds = self._h5[key]
+                ds.resize(offset + n, axis=0)
+                ds[offset : offset + n] = a
+                sums[key] = checksum(a)
+            self._sizes[group] = offset + n
+            record[f"{group}_offset"], record[f"{group}_length"] = offset, n
+        record["checksums"] = sums
+        self._records.append(record)
+        return record
+
+    def close(self) -> None:
+        """Write the index, flush to disk and move the file to its final name."""
+        self._h5.create_dataset(_INDEX, data=json.dumps(self._records, sort_keys=True), dtype=_STR,
+                                track_times=False)
+        self._h5.close()
+        with open(self.tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(self.tmp, self.path)
+        _fsync_dir(self.path.parent)
+
+    def abort(self) -> None:
+        """Discard the partial file."""
+        try:
+            self._h5.close()
+        finally:
+            self.tmp.unlink(missing_ok=True)
+
+
+def read_shard_index(path: str | os.PathLike) -> tuple[dict, list[dict]]:
+    """The attributes and the interval records of a complete shard."""
+    with h5py.File(path, "r") as h5:
+        attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in h5.attrs.items()}
+        records = json.loads(h5[_INDEX][()].decode() if isinstance(h5[_INDEX][()], bytes) else h5[_INDEX][()])
+    return attrs, records
+
+
+def manifest_frame(records: list[dict]) -> pd.DataFrame:
+    """The manifest: one row per input-table row, in row order, with the documented columns."""
+    df = pd.DataFrame(records)
+    for col in MANIFEST_COLUMNS:
+        if col not in df.columns:
+            df[col] = pd.NA
+    df = df[list(MANIFEST_COLUMNS)].sort_values("row", kind="stable").reset_index(drop=True)
+    for g in GROUPS:
+        for k in ("offset", "length"):
+            df[f"{g}_{k}"] = df[f"{g}_{k}"].fillna(0).astype(np.int64)
+    return df
+
+
+def write_csv_atomic(df: pd.DataFrame, path: str | os.PathLike) -> None:
+    """Write a CSV next to its final name and rename it into place."""
+    write_text_atomic(df.to_csv(index=False, lineterminator="\n"), path)
+
+
+def write_text_atomic(text: str, path: str | os.PathLike) -> None:
+    """Write a text file next to its final name and rename it into place."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.partial")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)

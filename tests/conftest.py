@@ -1,0 +1,16 @@
+"""Shared fixtures: the real files in ../shared/data, skipped with a reason where that folder is absent."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    """The folder of real test files beside the checkout (../shared/data)."""
+    if not SHARED_DATA.is_dir():
+        pytest.skip(f"real test files not found at {SHARED_DATA} (a clone without ../shared has none)")
+    return SHARED_DATA

@@ -1,0 +1,115 @@
+import json
+
+import numpy as np
+import pytest
+
+from pats import openpose as op
+from pats import skeleton as sk
+
+
+def _body(n, seed=0, offset=0.0):
+    rng = np.random.default_rng(seed)
+    b = np.zeros((n, 3))
+    b[:, :2] = rng.uniform(10, 600, (n, 2)) + offset
+    b[:, 2] = rng.uniform(0.2, 1.0, n)
+    return b
+
+
+def _frame(people, version=1.3, suffix="_2d", person_id=True):
+    out = []
+    for body, left, right in people:
+        p = {f"pose_keypoints{suffix}": body.ravel().tolist(), f"face_keypoints{suffix}": [],
+             f"hand_left_keypoints{suffix}": [] if left is None else left.ravel().tolist(),
+             f"hand_right_keypoints{suffix}": [] if right is None else right.ravel().tolist()}
+        if person_id:
+            p = {"person_id": [-1], **p}
+        out.append(p)
+    return json.dumps({"version": version, "people": out}).encode()
+
+
+@pytest.mark.parametrize("version,suffix,person_id", [(1.0, "", False), (1.2, "_2d", False), (1.3, "_2d", True),
+                                                      (1.7, "_2d", True)])
+def test_body25_and_hands_map_to_pats_order(version, suffix, person_id):
+    body, left, right = _body(25), _body(21, 1), _body(21, 2)
+    kp = op.parse_frame(_frame([(body, left, right)], version, suffix, person_id))
+    assert kp.shape == (1, 52, 3) and kp.dtype == np.float32
+    for pats_j, op_j in enumerate(sk.OPENPOSE_BODY["BODY_25"]):
+        assert np.allclose(kp[0, pats_j], body[op_j])
+    assert np.allclose(kp[0, 10:31], left) and np.allclose(kp[0, 31:52], right)
+
+
+def test_coco18_is_told_apart_by_length_and_missing_hands_are_zero():
+    body = _body(18)
+    kp = op.parse_frame(_frame([(body, None, None)]))
+    assert np.allclose(kp[0, sk.REYE], body[14]) and np.allclose(kp[0, sk.LEYE], body[15])
+    assert (kp[0, 10:] == 0).all()
+
+
+def test_several_people_and_nobody():
+    kp = op.parse_frame(_frame([(_body(25), None, None), (_body(25, 5), None, None)]))
+    assert kp.shape == (2, 52, 3)
+    assert op.parse_frame(b'{"version":1.3,"people":[]}').shape == (0, 52, 3)
+
+
+@pytest.mark.parametrize("data,why", [
+    (b'{"version":1.3,"people":[{"pose_keypoints_2d":[1,2,', "not valid JSON"),
+    (b"\xff\xfe\x00garbage", "not valid JSON"),
+    (b"[1,2,3]", "no 'people'"),
+    (b'{"people": 3}', "not a list"),
+    (b'{"people":[{"pose_keypoints_2d":[1,2,3,4]}]}', "expected 75"),
+    (b'{"people":[{"pose_keypoints_2d":["a",2,3]}]}', "not a flat list of numbers"),
+    (b'{"people":[{"face_keypoints_2d":[]}]}', "no 'pose_keypoints_2d'"),
+    (b'{"people":[{"pose_keypoints_2d":' + json.dumps([0.5] * 75).encode() + b',"hand_left_keypoints_2d":[1,2,3]}]}',
+     "expected 63"),
+])
+def test_bad_files_are_rejected_with_the_file_and_the_reason(data, why):
+    with pytest.raises(op.OpenPoseError, match=why) as err:
+        op.parse_frame(data, "video/frame_000001_keypoints.json")
+    assert "frame_000001_keypoints.json" in str(err.value)
+
+
+def test_real_body25_file_without_hands(shared_data):
+    folder = shared_data / "openpose/du_wohn_wo"
+    index = op.index_frames(folder)
+    assert len(index.numbers) == 175 and index.numbers[0] == 0 and index.numbers[-1] == 174
+    kp, raw = op.read_frame(index.path(0))
+    body = np.array(json.loads(raw)["people"][0]["pose_keypoints_2d"]).reshape(25, 3)
+    assert np.allclose(kp[0, sk.NECK], body[1]) and np.allclose(kp[0, sk.LEYE], body[16])
+    assert (kp[0, 10:] == 0).all()  # empty hand arrays
+
+
+def test_real_file_with_hands_and_empty_frames(shared_data):
+    index = op.index_frames(shared_data / "openpose/psl_webcam_session")
+    assert len(index.numbers) == 240
+    assert op.read_frame(index.path(61))[0].shape[0] == 0
+    hands = op.read_frame(index.path(70))[0][0, 10:, 2]
+    assert hands.max() > 0  # frames 64-90 have confident hands
+
+
+def test_index_frames_takes_numbers_from_names_with_gaps(tmp_path):
+    for n in (0, 1, 5, 12):
+        (tmp_path / f"clip_{n:012d}_keypoints.json").write_bytes(b'{"people":[]}')
+    (tmp_path / "notes.txt").write_text("x")
+    (tmp_path / "cam2_frame7.json").write_bytes(b'{"people":[]}')
+    index = op.index_frames(tmp_path)
+    assert index.numbers.tolist() == [0, 1, 5, 12]
+    assert list(index.between(1, 6)) == [1, 2]
+    other = op.index_frames(tmp_path, "cam2_frame*.json")
+    assert other.numbers.tolist() == [7]
+
+
+def test_track_speaker_follows_the_neck_not_the_list_order():
+    speaker = np.zeros((52, 3), np.float32)
+    speaker[:, :2], speaker[:, 2] = [600, 300], 0.9
+    other = np.zeros((52, 3), np.float32)
+    other[:, :2], other[:, 2] = [100, 300], 0.5
+    frames = []
+    for f in range(6):
+        s = speaker.copy()
+        s[:, 0] += 5 * f
+        frames.append(np.stack([other, s] if f % 2 else [s, other]))
+    frames[3] = np.zeros((0, 52, 3), np.float32)
+    frames[4] = np.stack([other, speaker * [1, 1, 0.1]])  # speaker barely confident: still the nearest
+    out = op.track_speaker(frames)
+    assert (out[3] == 0).all()
+    assert np.all(out[[0, 1, 2, 4, 5], sk.NECK, 0] >= 600)

@@ -1,0 +1,81 @@
+import h5py
+import numpy as np
+import pytest
+
+from pats import pose
+from pats import skeleton as sk
+
+
+def _skeleton(rng, n=5):
+    kp = np.zeros((n, 52, 3))
+    kp[:, :, :2] = rng.uniform(100, 700, size=(n, 52, 2))
+    kp[:, :, 2] = rng.uniform(0.1, 1, size=(n, 52))
+    return kp
+
+
+def test_layout_is_x_block_then_y_block_with_absolute_neck():
+    kp = _skeleton(np.random.default_rng(0))
+    data, conf = pose.to_pats(kp)
+    assert data.shape == conf.shape == (5, 104) and data.dtype == np.float32
+    assert np.allclose(data[:, 0], kp[:, 0, 0]) and np.allclose(data[:, 52], kp[:, 0, 1])
+    assert np.allclose(data[:, 3], kp[:, 3, 0] - kp[:, 0, 0], atol=1e-3)
+    assert np.allclose(data[:, 52 + 40], kp[:, 40, 1] - kp[:, 0, 1], atol=1e-3)
+    assert np.array_equal(conf[:, :52], conf[:, 52:]) and np.allclose(conf[:, 7], kp[:, 7, 2])
+    assert np.allclose(pose.from_pats(data), kp[:, :, :2], atol=1e-3)
+
+
+def test_normalize_fixes_the_right_shoulder_length_and_keeps_the_neck():
+    data, _ = pose.to_pats(_skeleton(np.random.default_rng(1)))
+    norm = pose.normalize(data.astype(np.float64))
+    length = np.hypot(norm[:, sk.RSHOULDER], norm[:, 52 + sk.RSHOULDER])
+    assert np.allclose(length, 167.0)
+    assert np.array_equal(norm[:, [0, 52]], data[:, [0, 52]])
+    ratio = norm[:, 5] / data[:, 5]
+    assert np.allclose(ratio, 167.0 / np.hypot(data[:, 1], data[:, 53]))
+
+
+def test_normalize_reproduces_the_released_pats_interval(shared_data):
+    with h5py.File(shared_data / "pats/processed/noah/cmu0000033570.h5", "r") as f:
+        data, released = f["pose/data"][()], f["pose/normalize"][()]
+    assert np.allclose(pose.normalize(data), released, rtol=1e-9, atol=1e-6)
+
+
+def test_fill_missing_interpolates_and_keeps_confidence_zero():
+    times = np.arange(5) / 10
+    kp = np.zeros((5, 52, 3))
+    kp[:, :, 2] = 1.0
+    kp[:, sk.RWRIST, 0] = [0, 0, 0, 30, 40]
+    kp[[1, 2], sk.RWRIST, 2] = 0  # dropped: must become 10 and 20
+    kp[:, sk.LHAND_ROOT, 2] = 0  # never seen: takes its parent, the left wrist
+    kp[:, sk.LWRIST, :2] = [[5, 6]] * 5
+    kp[:, sk.LHAND_ROOT, :2] = 999
+    out = pose.fill_missing(times, kp)
+    assert out[:, sk.RWRIST, 0].tolist() == [0, 10, 20, 30, 40]
+    assert out[:, sk.RWRIST, 2].tolist() == [1, 0, 0, 1, 1]
+    assert np.array_equal(out[:, sk.LHAND_ROOT, :2], kp[:, sk.LWRIST, :2])
+    assert (out[:, sk.LHAND_ROOT, 2] == 0).all()
+
+
+@pytest.mark.parametrize("fps", [24.0, 25.0, 29.97, 30.0, 60.0])
+def test_resample_to_15_fps_is_exact_for_linear_motion(fps):
+    times = np.arange(int(fps * 2)) / fps
+    kp = np.ones((len(times), 52, 3))
+    kp[:, :, 0] = 100 + 50 * times[:, None]
+    target = np.arange(25) / 15
+    out = pose.resample(times, kp, target)
+    assert out.shape == (25, 52, 3)
+    assert np.allclose(out[:, 0, 0], 100 + 50 * target)
+    assert (out[:, :, 2] == 1).all()
+
+
+def test_resample_marks_interpolated_confidence_zero():
+    times = np.arange(4) / 30
+    kp = np.ones((4, 52, 3))
+    kp[2, 5, 2] = 0
+    out = pose.resample(times, kp, np.array([0.0, 1 / 15, 0.05, 0.02, 0.1]))
+    assert out[0, 5, 2] == 1  # frame 0 exactly
+    assert out[1, 5, 2] == 0  # exactly on the dropped frame 2
+    assert out[2, 5, 2] == 0  # between frames 1 and 2: partly made up
+    assert out[3, 5, 2] == 1  # between frames 0 and 1, both detected
+    assert out[4, 5, 2] == 1  # exactly on frame 3, next to the dropped one
+    assert (out[:, 4, 2] == 1).all()
