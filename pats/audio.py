@@ -1,11 +1,14 @@
 """Audio decoding and the PATS audio features: log_mel_400, log_mel_512 and the silence flags."""
 from __future__ import annotations
 
+import importlib.util
 import os
 from functools import lru_cache
 from pathlib import Path
 
 import librosa
+import librosa.filters  # eager: librosa's lazy loader would import these (about 1 s) in every worker
+import librosa.util
 import numpy as np
 import scipy
 import scipy.fft
@@ -64,15 +67,16 @@ LOG_MEL_512: dict = {
     "frame_centre_s": "512 * i / sr",
 }
 
-#: Silence rule: 10 ms sub-frames at 16 kHz; a sub-frame is voiced when its RMS level exceeds both
-#: SILENCE_FLOOR_DBFS and (the loudest sub-frame of the segment - SILENCE_RANGE_DB).
+#: Silence rule, an energy rule rather than a VAD: silence() takes audio at any rate and resamples
+#: it to 16 kHz as log_mel_400 does; 10 ms sub-frames; a sub-frame is voiced when its RMS level
+#: exceeds both SILENCE_FLOOR_DBFS and (the loudest sub-frame of the segment - SILENCE_RANGE_DB).
 SILENCE_SR = 16000
 SILENCE_SUBFRAME = 160
 SILENCE_FLOOR_DBFS = -55.0
 SILENCE_RANGE_DB = 40.0
 SILENCE_RULE: dict = {
     "sr": SILENCE_SR,
-    "resample": "soxr_hq, as log_mel_400",
+    "resample": "soxr_hq to 16 kHz, as log_mel_400; 16 kHz input is used as is",
     "subframe_samples": SILENCE_SUBFRAME,
     "subframe_grid": "from the first sample of each pose frame; a trailing partial sub-frame is dropped",
     "pose_frame": "16 kHz samples [round(t * 16000 / fps), round((t + 1) * 16000 / fps))",
@@ -80,8 +84,8 @@ SILENCE_RULE: dict = {
     "floor_dbfs": SILENCE_FLOOR_DBFS,
     "range_db": SILENCE_RANGE_DB,
     "voiced": "level > floor_dbfs and level > (loudest sub-frame of the segment - range_db)",
-    "flag": "1 (silence) when at most half of the frame's whole sub-frames are voiced; "
-            "sub-frames past the end of the audio are unvoiced",
+    "past_end": "the audio is zero-padded to cover all n_frames, so frames past it are silence",
+    "flag": "1 (silence) when at most half of the frame's whole sub-frames are voiced",
     "dtype": "uint8",
 }
 
@@ -96,8 +100,10 @@ def read_segment(
     path = Path(path)
     if start < 0 or (duration is not None and duration < 0):
         raise AudioError(f"{path}: negative start ({start}) or duration ({duration})")
-    if not path.is_file():
+    if not path.exists():
         raise AudioError(f"{path}: file not found")
+    if not path.is_file():
+        raise AudioError(f"{path}: not a regular file")
     if path.stat().st_size == 0:
         raise AudioError(f"{path}: file is empty (0 bytes)")
     try:
@@ -114,10 +120,14 @@ def read_segment(
             pre = min(s0, round(MP3_PREROLL * sr)) if f.format == "MP3" else 0
             f.seek(s0 - pre)
             data = f.read(pre + min(n, total - s0), dtype="float32", always_2d=True)[pre:]
+            if f.subtype in ("FLOAT", "DOUBLE") and not np.isfinite(data).all():
+                raise AudioError(f"{path}: the segment contains NaN or infinite samples")
     except AudioError:
         raise
     except (sf.LibsndfileError, RuntimeError, OSError) as e:
-        raise AudioError(f"{path}: cannot decode audio ({e})") from e
+        raise AudioError(
+            f"{path}: cannot decode audio, not a supported format or corrupt (libsndfile: {e})"
+        ) from e
     y = data[:, 0].copy() if data.shape[1] == 1 else data.mean(axis=1, dtype=np.float32)
     if len(y) < n:
         missing = n - len(y)
@@ -130,29 +140,43 @@ def read_segment(
     return y, sr
 
 
-def _as_mono(y: np.ndarray) -> np.ndarray:
+def _as_mono(y: np.ndarray, sr: int) -> np.ndarray:
     y = np.asarray(y, dtype=np.float32)
     if y.ndim != 1:
         raise ValueError(f"expected mono audio as a 1-D array, got shape {y.shape}")
+    if not sr > 0:
+        raise ValueError(f"sample rate must be positive, got {sr}")
     return y
+
+
+def _finite(x: np.ndarray) -> np.ndarray:
+    # Checking the (small) output is cheaper than the input; NaN or inf samples always reach it.
+    if not np.isfinite(x).all():
+        raise ValueError("audio contains NaN or infinite samples")
+    return x
+
+
+_LIBROSA_RESAMPLERS_BUILTIN = ("fft", "scipy", "polyphase")
+_LIBROSA_RESAMPLERS_SAMPLERATE = ("linear", "zero_order_hold", "sinc_best", "sinc_medium", "sinc_fastest")
 
 
 def _to_16k(y: np.ndarray, sr: int, resample: str) -> np.ndarray:
     """Resample to 16 kHz, then cut or zero-pad to exactly round(len(y) * 16000 / sr) samples."""
-    y = _as_mono(y)
+    y = _as_mono(y, sr)
     n16 = round(len(y) * SR_400 / sr)
     if sr == SR_400 or len(y) == 0:
         y16 = y
     elif resample.startswith("soxr"):
         y16 = soxr.resample(y, sr, SR_400, quality=resample)
     else:
-        try:
-            y16 = librosa.resample(y, orig_sr=sr, target_sr=SR_400, res_type=resample)
-        except ImportError as e:
-            raise ImportError(
-                f"resample={resample!r} needs a package that is not installed ({e}); "
-                f"'kaiser_best'/'kaiser_fast' need resampy, 'sinc_*' need samplerate"
-            ) from e
+        if resample not in _LIBROSA_RESAMPLERS_BUILTIN:
+            package = "samplerate" if resample in _LIBROSA_RESAMPLERS_SAMPLERATE else "resampy"
+            if importlib.util.find_spec(package) is None:
+                raise ImportError(
+                    f"resample={resample!r} needs the {package!r} package, which is not installed "
+                    f"(pip install {package}); the default 'soxr_hq' needs nothing extra"
+                )
+        y16 = librosa.resample(y, orig_sr=sr, target_sr=SR_400, res_type=resample)
     y16 = np.asarray(y16, dtype=np.float32)
     if len(y16) >= n16:
         return y16[:n16]
@@ -168,7 +192,9 @@ def _window(n: int, dtype: type = np.float32) -> np.ndarray:
 def _mel(
     sr: int, n_fft: int, n_mels: int, fmin: float, fmax: float, norm: str | None, dtype: type = np.float32
 ) -> scipy.sparse.csr_matrix:
-    m = librosa.filters.mel(sr=sr, n_fft=n_fft, n_mels=n_mels, fmin=fmin, fmax=fmax, htk=False, norm=norm, dtype=np.float64)
+    m = librosa.filters.mel(
+        sr=sr, n_fft=n_fft, n_mels=n_mels, fmin=fmin, fmax=fmax, htk=False, norm=norm, dtype=np.float64
+    )
     return scipy.sparse.csr_matrix(m.astype(dtype))
 
 
@@ -182,7 +208,7 @@ def _band_weight_400() -> np.ndarray:
 
 
 def n_frames_400(duration: float) -> int:
-    """Number of log_mel_400 frames for a segment of `duration` seconds (pass len(y) / sr for an exact match)."""
+    """Number of log_mel_400 frames for `duration` seconds; pass len(y) / sr to match an array exactly."""
     n16 = round(duration * SR_400)
     return 0 if n16 < 512 else 1 + (n16 - 512) // 160
 
@@ -210,47 +236,74 @@ _F32_RESOLUTION_400 = 2e-3
 
 def log_mel_400(y: np.ndarray, sr: int, resample: str = "soxr_hq") -> np.ndarray:
     """PATS `audio/log_mel_400`: (frames, 64) float32."""
-    y16 = _to_16k(y, sr, resample)
+    return _log_mel_400_16k(_to_16k(y, sr, resample))
+
+
+def _log_mel_400_16k(y16: np.ndarray) -> np.ndarray:
     n = 0 if len(y16) < 512 else 1 + (len(y16) - 512) // 160
     out = np.empty((n, 64), np.float32)
     if n == 0:
         return out
-    win = _window(400)
-    mel = _mel_400()
     resolution = _F32_RESOLUTION_400 * _band_weight_400()
     # The 400-sample window sits centrally in each 512-sample frame, at offset 56.
     frames = sliding_window_view(y16[56:], 400)[::160][:n]
+    dtype = np.float32
     for a in range(0, n, _CHUNK_400):
-        xw = frames[a:a + _CHUNK_400] * win
-        m = (mel @ np.abs(scipy.fft.rfft(xw, n=512, axis=-1, workers=1)).T).T
+        xw = frames[a:a + _CHUNK_400] * _window(400, dtype)
+        m = (_mel_400(dtype) @ np.abs(scipy.fft.rfft(xw, n=512, axis=-1, workers=1)).T).T
         # By Parseval, the frame's L2 norm is the RMS of its 512-point spectrum.
         rms = np.sqrt(np.einsum("ij,ij->i", xw, xw))
-        redo = np.flatnonzero((m < rms[:, None] * resolution).any(axis=1))
-        if redo.size:
+        unresolved = (m < rms[:, None] * resolution).any(axis=1)
+        redo = np.flatnonzero(unresolved) if dtype == np.float32 else []
+        if len(redo):
             xw64 = frames[a + redo].astype(np.float64) * _window(400, np.float64)
             spec64 = np.abs(scipy.fft.rfft(xw64, n=512, axis=-1, workers=1))
             m[redo] = (_mel_400(np.float64) @ spec64.T).T
-        out[a:a + _CHUNK_400] = m
+        out[a:a + len(m)] = m
+        # Band-limited audio needs float64 nearly everywhere: skip the float32 pass while it does.
+        dtype = np.float64 if unresolved.mean() > 0.5 else np.float32
     out[out == 0] = 1e-6
-    return np.log(out, out=out)
+    return _finite(np.log(out, out=out))
+
+
+def _frames_512(y: np.ndarray, n: int) -> list[tuple[int, np.ndarray]]:
+    """The n centred 2048-sample frames of y (reflect padding), as (first frame index, frames view) pieces."""
+    if len(y) <= 4096:
+        # numpy's reflect padding also handles arrays shorter than the pad, as librosa 0.7 relied on.
+        ypad = np.pad(y, 1024, mode="reflect") if len(y) else np.zeros(2048, y.dtype)
+        return [(0, sliding_window_view(ypad, 2048)[::512][:n])]
+    # Pad only the edges: frames 2..last_inner lie wholly inside y and are viewed in place.
+    last_inner = (len(y) - 1024) // 512
+    head = np.pad(y[:4096], (1024, 0), mode="reflect")
+    tail = np.pad(y[-4096:], (0, 1024), mode="reflect")
+    tail_starts = 512 * np.arange(last_inner + 1, n) - 1024 - (len(y) - 4096)
+    return [
+        (0, sliding_window_view(head, 2048)[:1024:512]),
+        (2, sliding_window_view(y, 2048)[::512][:last_inner - 1]),
+        (last_inner + 1, sliding_window_view(tail, 2048)[tail_starts]),
+    ]
 
 
 def log_mel_512(y: np.ndarray, sr: int) -> np.ndarray:
     """PATS `audio/log_mel_512`: (frames, 128) float32 at the native rate."""
-    y = _as_mono(y)
+    y = _as_mono(y, sr)
     n = 1 + len(y) // 512
-    # numpy's reflect padding also handles arrays shorter than the pad, as librosa 0.7 relied on.
-    ypad = np.pad(y, 1024, mode="reflect") if len(y) else np.zeros(2048, np.float32)
     out = np.empty((n, 128), np.float32)
     win = _window(2048)
     mel = _mel(int(sr), 2048, 128, 0.0, sr / 2.0, "slaney")
-    frames = sliding_window_view(ypad, 2048)[::512][:n]
-    for a in range(0, n, _CHUNK_512):
-        spec = scipy.fft.rfft(frames[a:a + _CHUNK_512] * win, axis=-1, workers=1)
-        power = np.square(spec.real) + np.square(spec.imag)
-        out[a:a + _CHUNK_512] = (mel @ power.T).T
+    xw = np.empty((_CHUNK_512, 2048), np.float32)
+    power = np.empty((_CHUNK_512, 1025), np.float32)
+    im2 = np.empty((_CHUNK_512, 1025), np.float32)
+    for first, frames in _frames_512(y, n):
+        for a in range(0, len(frames), _CHUNK_512):
+            k = min(_CHUNK_512, len(frames) - a)
+            np.multiply(frames[a:a + k], win, out=xw[:k])
+            spec = scipy.fft.rfft(xw[:k], axis=-1, workers=1)
+            np.square(spec.real, out=power[:k])
+            power[:k] += np.square(spec.imag, out=im2[:k])
+            out[first + a:first + a + k] = (mel @ power[:k].T).T
     out[out == 0] = 1e-10
-    return np.log(out, out=out)
+    return _finite(np.log(out, out=out))
 
 
 def _subframe_energy(y16: np.ndarray, starts: np.ndarray, k: int) -> np.ndarray:
@@ -273,30 +326,50 @@ def silence(y: np.ndarray, sr: int, n_frames: int, fps: float = 15.0) -> np.ndar
     """`audio/silence`: one flag per pose frame, 1 = silence, uint8."""
     if not 0 < fps <= SILENCE_SR / SILENCE_SUBFRAME:
         raise ValueError(f"fps must be in (0, {SILENCE_SR // SILENCE_SUBFRAME}], got {fps}")
+    return _silence_16k(_to_16k(y, sr, "soxr_hq"), n_frames, fps)
+
+
+def _silence_16k(y16: np.ndarray, n_frames: int, fps: float) -> np.ndarray:
     if n_frames <= 0:
         return np.zeros(0, np.uint8)
-    y16 = _to_16k(y, sr, "soxr_hq")
     edges = np.round(np.arange(n_frames + 1) * (SILENCE_SR / fps)).astype(np.int64)
     whole = np.diff(edges) // SILENCE_SUBFRAME
     k = int(whole.max())
-    e = _subframe_energy(y16, edges[:-1], k)
+    e = _finite(_subframe_energy(y16, edges[:-1], k))
     e[np.arange(k) >= whole[:, None]] = 0.0
     floor = 10.0 ** (SILENCE_FLOOR_DBFS / 10.0)
     voiced = (e > floor) & (e > e.max() * 10.0 ** (-SILENCE_RANGE_DB / 10.0))
     return (2 * voiced.sum(axis=1) <= whole).astype(np.uint8)
 
 
+def features(y: np.ndarray, sr: int, n_frames: int, fps: float = 15.0, resample: str = "soxr_hq") -> dict:
+    """All three PATS audio arrays of a segment, resampling to 16 kHz once for log_mel_400 and silence."""
+    y16 = _to_16k(y, sr, resample)
+    return {
+        "audio/log_mel_400": _log_mel_400_16k(y16),
+        "audio/log_mel_512": log_mel_512(y, sr),
+        "audio/silence": _silence_16k(y16, n_frames, fps),
+    }
+
+
 def feature_params() -> dict:
-    """Everything that changes the feature values: both mel definitions, the silence rule, library versions."""
+    """Everything that changes the feature values: both mel definitions, the silence rule, versions."""
     return {
         "log_mel_400": dict(LOG_MEL_400),
         "log_mel_512": dict(LOG_MEL_512),
         "silence": dict(SILENCE_RULE),
+        "implementation": {
+            "code": "pats.audio",
+            "arithmetic": "float32 scipy.fft and sparse mel; log_mel_400 frames that float32 cannot "
+                          "resolve are recomputed in float64",
+            "mp3_preroll_s": MP3_PREROLL,
+        },
         "versions": {
             "numpy": np.__version__,
             "scipy": scipy.__version__,
             "librosa": librosa.__version__,
             "soxr": soxr.__version__,
+            "libsoxr": getattr(soxr, "__libsoxr_version__", None),
             "soundfile": sf.__version__,
             "libsndfile": sf.__libsndfile_version__,
         },

@@ -126,11 +126,7 @@ def _audio(task: Task, raw: Path, settings: Settings, n: int, reject: _Rejector,
         y, sr = audio.read_segment(path, task.audio.offset, task.duration)
         sources.append({"role": "audio", "path": task.audio.path, "offset": task.audio.offset,
                         "digest": file_digest(path)})
-        out = {
-            "audio/log_mel_400": audio.log_mel_400(y, sr, resample=settings.resample),
-            "audio/log_mel_512": audio.log_mel_512(y, sr),
-            "audio/silence": audio.silence(y, sr, n, alignment.FPS),
-        }
+        out = audio.features(y, sr, n, alignment.FPS, settings.resample)
     except (audio.AudioError, OSError) as exc:
         reject("audio", task.audio.path, "audio_undecodable", str(exc).replace(str(path) + ": ", ""),
                "modality missing")

@@ -112,7 +112,9 @@ def _mapper(jobs: int, raw: Path, settings: Settings) -> Iterator[Callable]:
         _init(str(raw), settings)
         yield map
         return
-    with mp.get_context("spawn").Pool(jobs, initializer=_init, initargs=(str(raw), settings)) as pool:
+    # fork where the platform has it: workers start in milliseconds with every module already imported
+    method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
+    with mp.get_context(method).Pool(jobs, initializer=_init, initargs=(str(raw), settings)) as pool:
         yield lambda fn, items: pool.imap(fn, items, chunksize=1)
 
 
