@@ -88,6 +88,54 @@ def ingest(raw: str, out: str, jobs: int | None, strict: bool, fps: float | None
 
 
 @main.command()
+@click.argument("out", type=click.Path(file_okay=False))
+@click.option("--speakers", type=click.IntRange(min=1), default=4, show_default=True, help="Number of speakers.")
+@click.option("--minutes", type=click.FloatRange(min=0, min_open=True), default=10.0, show_default=True,
+              help="Total minutes of intervals, over all speakers.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Random seed: the same seed gives the same bytes.")
+@click.option("--styles", default=None, help="Comma-separated style presets, one per speaker (see docs/synth.md).")
+@click.option("--faults", is_flag=True, help="Add deliberately broken inputs, listed in OUT/faults.csv.")
+@click.option("--no-noise", is_flag=True, help="Write the clean pose: no jitter, drops, missed hands or extra people.")
+@click.option("--speech", type=click.Choice(["synthetic", "espeak-ng"]), default="synthetic", show_default=True,
+              help="Speech-like synthetic sound, or real speech from espeak-ng where it is installed.")
+@click.option("--force", is_flag=True, help="Overwrite OUT if it already holds a corpus.")
+def synth(out: str, speakers: int, minutes: float, seed: int, styles: str | None, faults: bool, no_noise: bool,
+          speech: str, force: bool) -> None:
+    """Write a generated raw corpus with known speakers, styles and speech-driven gestures.
+
+    OUT receives exactly the raw layout `pats ingest` reads (intervals.csv, videos.csv, keypoints/, audio/,
+    transcripts/) plus truth/ (style parameters, loudness envelopes, stroke times, clean pose).
+
+    \b
+    Example:
+      pats synth raw/ --speakers 4 --minutes 10 --seed 0 --faults
+    """
+    from pathlib import Path
+
+    from pats.synth import Noise, STYLE_PRESETS, synthesize
+
+    target = Path(out)
+    if target.exists() and any(target.iterdir()) and not force:
+        raise click.ClickException(f"{out} is not empty; pass --force to overwrite it")
+    names = [n.strip() for n in styles.split(",")] if styles else None
+    unknown = [n for n in names or [] if n not in STYLE_PRESETS]
+    if unknown:
+        raise click.ClickException(f"unknown style(s) {', '.join(unknown)}; presets: {', '.join(STYLE_PRESETS)}")
+    bar = _Bar("synth")
+    try:
+        report = synthesize(target, speakers=speakers, minutes=minutes, seed=seed, faults=faults, styles=names,
+                            noise=Noise.none() if no_noise else None, speech=speech, progress=bar)
+    except (ValueError, RuntimeError) as exc:
+        bar.close()
+        raise click.ClickException(str(exc)) from None
+    bar.close()
+    click.echo(f"wrote {out}: {len(report.speakers)} speakers ({', '.join(report.speakers)}), {report.n_videos} videos, "
+               f"{report.n_intervals} intervals, {report.n_frames} OpenPose frames, "
+               f"{report.audio_seconds / 60:.1f} min of {report.speech} audio, {report.n_faults} faults "
+               f"in {report.elapsed_s:.1f} s")
+
+
+@main.command()
 @click.argument("corpus", type=click.Path(exists=True, file_okay=False))
 def info(corpus: str) -> None:
     """Summarise an ingested corpus: intervals, hours and frames per speaker and split, and the rejections.

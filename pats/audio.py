@@ -1,8 +1,10 @@
 """Audio decoding and the PATS audio features: log_mel_400, log_mel_512 and the silence flags."""
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import os
+import sys
 from functools import lru_cache
 from pathlib import Path
 
@@ -93,6 +95,20 @@ _CHUNK_400 = 1024
 _CHUNK_512 = 256
 
 
+@contextlib.contextmanager
+def _quiet_stderr():
+    """Silence file descriptor 2: mpg123 prints harmless "part2_3_length" notes there after a seek."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "wb") as null:
+            os.dup2(null.fileno(), 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
 def read_segment(
     path: str | os.PathLike, start: float = 0.0, duration: float | None = None, tolerance: float = 0.1
 ) -> tuple[np.ndarray, int]:
@@ -118,8 +134,9 @@ def read_segment(
                 )
             n = total - s0 if duration is None else round(duration * sr)
             pre = min(s0, round(MP3_PREROLL * sr)) if f.format == "MP3" else 0
-            f.seek(s0 - pre)
-            data = f.read(pre + min(n, total - s0), dtype="float32", always_2d=True)[pre:]
+            with _quiet_stderr() if f.format == "MP3" else contextlib.nullcontext():
+                f.seek(s0 - pre)
+                data = f.read(pre + min(n, total - s0), dtype="float32", always_2d=True)[pre:]
             if f.subtype in ("FLOAT", "DOUBLE") and not np.isfinite(data).all():
                 raise AudioError(f"{path}: the segment contains NaN or infinite samples")
     except AudioError:

@@ -17,6 +17,16 @@ class CorpusError(ValueError):
     """A corpus folder that cannot be read, or a request for something it does not hold."""
 
 
+_TEXT_COLUMNS = ("interval_id", "speaker", "video", "dataset", "split", "status", "missing", "shard")
+
+
+def read_manifest(path: str | os.PathLike) -> pd.DataFrame:
+    """A manifest CSV with its documented dtypes: ids and names as strings (never NaN), numbers as numbers."""
+    numeric = [c for c in shards.MANIFEST_COLUMNS if c not in _TEXT_COLUMNS]
+    return pd.read_csv(path, dtype={c: str for c in _TEXT_COLUMNS}, keep_default_na=False,
+                       na_values={c: [""] for c in numeric})
+
+
 class Corpus:
     """An ingested corpus folder: `manifest` (a DataFrame, one row per input row) and `read(interval_id, key)`."""
 
@@ -26,10 +36,7 @@ class Corpus:
         if not meta.is_file():
             raise CorpusError(f"{self.path}: not a pats corpus (no {shards.CORPUS_JSON}; run `pats ingest` first)")
         self.info: dict = json.loads(meta.read_text(encoding="utf-8"))
-        self.manifest: pd.DataFrame = pd.read_csv(
-            self.path / shards.MANIFEST, dtype={"interval_id": str, "speaker": str, "video": str, "dataset": str,
-                                                "split": str, "shard": str, "missing": str},
-            keep_default_na=False)
+        self.manifest: pd.DataFrame = read_manifest(self.path / shards.MANIFEST)
         ok = self.manifest[self.manifest["status"] != "rejected"]
         self._rows = {iid: i for i, iid in zip(ok.index, ok["interval_id"])}
         self._files: dict[str, h5py.File] = {}

@@ -49,6 +49,20 @@ def _file_digest(path: str, size: int, mtime_ns: int) -> str:
     return h.hexdigest()
 
 
+@lru_cache(maxsize=8)
+def _words(path: str, size: int, mtime_ns: int) -> transcripts.Words:
+    return transcripts.read_words(path)
+
+
+def read_words(path: str | os.PathLike) -> transcripts.Words:
+    """A transcript's words, parsed once per process for an unchanged file (a per-video one serves many intervals)."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return transcripts.read_words(path)  # raises the reader's own message
+    return _words(str(path), st.st_size, st.st_mtime_ns)
+
+
 def file_digest(path: str | os.PathLike) -> str:
     """Content hash of a file, computed once per process for an unchanged file."""
     st = os.stat(path)
@@ -87,7 +101,8 @@ def _pose(task: Task, raw: Path, settings: Settings, reject: _Rejector, sources:
         path = index.path(i)
         try:
             kp, data = openpose.read_frame(path)
-            digest.update(index.names[i].encode() + b"\x00" + data)
+            digest.update(index.names[i].encode() + b"\x00")
+            digest.update(data)
         except openpose.OpenPoseError as exc:
             reject("pose", os.path.relpath(path, raw), "json_invalid", str(exc).split(": ", 1)[-1], "frame dropped")
             kp = np.zeros((0, sk.N_JOINTS, 3), np.float32)
@@ -141,7 +156,7 @@ def _text(task: Task, raw: Path, n: int, reject: _Rejector, sources: list) -> di
     else:
         path = raw / task.transcript.path
         try:
-            words = transcripts.read_words(path)
+            words = read_words(path)
             sources.append({"role": "transcript", "path": task.transcript.path, "offset": task.transcript.offset,
                             "digest": file_digest(path)})
         except (transcripts.TranscriptError, OSError) as exc:
@@ -154,7 +169,7 @@ def _text(task: Task, raw: Path, n: int, reject: _Rejector, sources: list) -> di
                 i = int(np.argmax(bad))
                 reject("text", task.transcript.path, "words_out_of_range",
                        f"{int(bad.sum())} word(s) lie outside the interval's 0-{task.duration:.3f} s, e.g. "
-                       f"{words.word[i]!r} at {words.start[i]:.3f}-{words.end[i]:.3f} s", "modality missing")
+                       f"{str(words.word[i])!r} at {words.start[i]:.3f}-{words.end[i]:.3f} s", "modality missing")
                 return None
         else:
             words = words.select_by_end(task.start, task.end).shifted(-task.start)

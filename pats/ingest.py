@@ -15,7 +15,7 @@ import pandas as pd
 
 from . import __version__, alignment, audio, pose, shards, transcripts
 from .extract import Extracted, Settings, extract
-from .raw import RawCorpus, Task
+from .raw import RawCorpus, Task, video_key
 from .rejects import Reject
 from .rejects import table as rejects_table
 from .vocab import Vocabulary
@@ -201,10 +201,14 @@ def ingest(raw: str | os.PathLike, out: str | os.PathLike, jobs: int | None = No
 
     rows = [dict(r, shard=name) for name, recs in records.items() for r in recs]
     for r in row_rejects:
-        rows.append({"row": r.row, "interval_id": r.interval_id, "status": "rejected", "missing": "pose;audio;text",
-                     "shard": "", "n_frames": 0})
+        rec = corpus.table.iloc[r.row]
+        rows.append({"row": r.row, "interval_id": r.interval_id, "speaker": rec["speaker"].strip(),
+                     "video": video_key(rec["video_fn"].strip()), "dataset": rec.get("dataset", "").strip(),
+                     "split": rec.get("dataset", "").strip(), "status": "rejected", "missing": "pose;audio;text",
+                     "shard": ""})
     manifest = shards.manifest_frame(rows)
-    all_rejects = row_rejects + [Reject(**d) for rec in rows for d in rec.get("rejects", [])]
+    all_rejects = sorted(row_rejects + [Reject(**d) for rec in rows for d in rec.get("rejects", [])],
+                         key=lambda r: (r.row, r.modality, r.file))
     vocab.save(out / shards.VOCAB)
     shards.write_csv_atomic(rejects_table(all_rejects), out / shards.REJECTS)
     shards.write_csv_atomic(manifest, out / shards.MANIFEST)

@@ -31,9 +31,10 @@ class OpenPoseError(ValueError):
 
 def _numbers(person, keys: tuple[str, ...], path: str) -> np.ndarray | None:
     for key in keys:
-        if key in person:
+        value = person.get(key)
+        if value is not None:
             try:
-                return np.frombuffer(person[key].as_buffer(of_type="d"), dtype=np.float64)
+                return np.frombuffer(value.as_buffer(of_type="d"), dtype=np.float64)
             except (TypeError, AttributeError):
                 raise OpenPoseError(f"{path}: '{key}' is not a flat list of numbers") from None
     return None
@@ -72,7 +73,7 @@ def parse_frame(data: bytes, path: str = "<bytes>") -> np.ndarray:
         raise
     if not persons:
         return np.zeros((0, sk.N_JOINTS, 3), dtype=np.float32)
-    kp = np.stack(persons)
+    kp = persons[0][None] if len(persons) == 1 else np.stack(persons)
     if not np.isfinite(kp).all():
         raise OpenPoseError(f"{path}: keypoints hold NaN or infinite values")
     return kp
@@ -171,6 +172,11 @@ def track_speaker(people: list[np.ndarray]) -> np.ndarray:
     """
     n = len(people)
     out = np.zeros((n, sk.N_JOINTS, 3), dtype=np.float32)
+    if all(len(p) <= 1 for p in people):  # the common case: nothing to choose
+        for f, p in enumerate(people):
+            if len(p):
+                out[f] = p[0]
+        return out
     upper = list(sk.UPPER_BODY)
     scores = [p[:, upper, 2].sum(axis=1) if len(p) else np.zeros(0) for p in people]
     best = [float(s.max()) if len(s) else -1.0 for s in scores]

@@ -15,6 +15,7 @@ SHARDS_DIR = "shards"
 MANIFEST, REJECTS, CORPUS_JSON, VOCAB = "manifest.csv", "rejects.csv", "corpus.json", "vocab.txt"
 _INDEX = "index.json"
 _STR = h5py.string_dtype("utf-8")
+_FLUSH_BYTES = 64 << 20  # a writer holds at most this much before appending it to the file
 
 #: Every array key of a shard: (group sharing offsets, shape of one row, dtype, rows per chunk).
 #: Arrays of one group have the same length for every interval and one offset column in the manifest.
@@ -78,6 +79,8 @@ class ShardWriter:
             self._h5.create_dataset(key, shape=(0,) + shape, maxshape=(None,) + shape, dtype=dtype,
                                     chunks=(chunk,) + shape, track_times=False)
         self._records: list[dict] = []
+        self._pending: dict[str, list[np.ndarray]] = {key: [] for key in KEYS}
+        self._pending_bytes = 0
 
     def add(self, record: dict, arrays: dict[str, np.ndarray]) -> dict:
         """Append one interval's arrays (any subset of KEYS; absent groups get length 0); returns the record stored."""
@@ -89,23 +92,35 @@ class ShardWriter:
             if present and len(present) != len(keys):
                 raise ValueError(f"group {group!r} needs all of {keys}, got {present}")
             n = len(arrays[present[0]]) if present else 0
-            offset = self._sizes[group]
             for key in present:
                 a = np.asarray(arrays[key])
                 if len(a) != n:
                     raise ValueError(f"{key}: {len(a)} rows, expected {n} like the rest of group {group!r}")
-                ds = self._h5[key]
-                ds.resize(offset + n, axis=0)
-                ds[offset : offset + n] = a
                 sums[key] = checksum(a)
-            self._sizes[group] = offset + n
-            record[f"{group}_offset"], record[f"{group}_length"] = offset, n
+                self._pending[key].append(a)
+                self._pending_bytes += a.nbytes
+            record[f"{group}_offset"], record[f"{group}_length"] = self._sizes[group], n
+            self._sizes[group] += n
         record["checksums"] = sums
         self._records.append(record)
+        if self._pending_bytes > _FLUSH_BYTES:
+            self._flush()
         return record
+
+    def _flush(self) -> None:
+        # Appending many intervals at once: one resize and one write per dataset, not per interval.
+        for key, parts in self._pending.items():
+            if parts:
+                ds = self._h5[key]
+                a = np.concatenate(parts) if len(parts) > 1 else parts[0]
+                ds.resize(len(ds) + len(a), axis=0)
+                ds[len(ds) - len(a):] = a
+                parts.clear()
+        self._pending_bytes = 0
 
     def close(self) -> None:
         """Write the index, flush to disk and move the file to its final name."""
+        self._flush()
         self._h5.create_dataset(_INDEX, data=json.dumps(self._records, sort_keys=True), dtype=_STR,
                                 track_times=False)
         self._h5.close()
@@ -137,9 +152,9 @@ def manifest_frame(records: list[dict]) -> pd.DataFrame:
         if col not in df.columns:
             df[col] = pd.NA
     df = df[list(MANIFEST_COLUMNS)].sort_values("row", kind="stable").reset_index(drop=True)
-    for g in GROUPS:
-        for k in ("offset", "length"):
-            df[f"{g}_{k}"] = df[f"{g}_{k}"].fillna(0).astype(np.int64)
+    counts = ["n_frames", "audio_sr"] + [f"{g}_{k}" for g in GROUPS for k in ("offset", "length")]
+    for col in counts:
+        df[col] = df[col].fillna(0).astype(np.int64)
     return df
 
 

@@ -1,0 +1,142 @@
+"""Ingest throughput against ceilings measured in the same run on the same files.
+
+Usage: python benchmarks/ingest_bench.py [--raw RAW] [--minutes 10] [--speakers 4] [--repeats 3]
+
+Ceilings: (1) parsing the same OpenPose JSON alone (read + simdjson + arrays, nothing else);
+(2) computing the same log-mels alone on audio decoded beforehand. End to end: `pats ingest` with
+--jobs 1 and --jobs 2 into a fresh folder each time, files in the page cache (one warm-up pass).
+Prints one line and writes benchmarks/results/ingest.json.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import os
+import platform
+import shutil
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import simdjson
+
+from pats import alignment, audio, openpose
+from pats.ingest import ingest
+from pats.raw import RawCorpus
+
+HERE = Path(__file__).resolve().parent
+
+
+def _frame_files(raw: Path) -> tuple[list[str], list[tuple[str, float, float]]]:
+    tasks, _ = RawCorpus(raw).plan()
+    frames, segments = [], []
+    for t in tasks:
+        index = openpose.index_frames(t.keypoints)
+        frames += [index.path(i) for i in index.between(*alignment.source_frame_range(t.start, t.end, t.fps))]
+        if t.audio is not None:
+            segments.append((str(raw / t.audio.path), t.audio.offset, t.duration))
+    return frames, segments
+
+
+def _parse_only(paths: list[str]) -> int:
+    """The JSON ceiling: read each file and turn its keypoint lists into arrays, nothing more."""
+    parser = simdjson.Parser()
+    n = 0
+    for p in paths:
+        with open(p, "rb") as f:
+            try:
+                doc = parser.parse(f.read())
+            except ValueError:
+                continue  # a deliberately truncated file of a --faults corpus
+        for person in doc["people"]:
+            for key in ("pose_keypoints_2d", "hand_left_keypoints_2d", "hand_right_keypoints_2d"):
+                n += np.frombuffer(person[key].as_buffer(of_type="d")).size
+            del person
+        del doc
+    return n
+
+
+def _mels_only(decoded: list[tuple[np.ndarray, int]]) -> int:
+    """The audio ceiling: the two log-mel features of already decoded segments."""
+    return sum(audio.log_mel_400(y, sr).shape[0] + audio.log_mel_512(y, sr).shape[0] for y, sr in decoded)
+
+
+def _timed(fn, parts: list, jobs: int) -> float:
+    t0 = time.perf_counter()
+    if jobs == 1:
+        fn(parts[0])
+    else:
+        with mp.get_context("fork").Pool(jobs) as pool:
+            pool.map(fn, parts)
+    return time.perf_counter() - t0
+
+
+def _split(items: list, jobs: int) -> list[list]:
+    return [items[i::jobs] for i in range(jobs)]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--raw", type=Path, help="raw corpus to ingest [default: generate one with pats synth]")
+    ap.add_argument("--minutes", type=float, default=10.0)
+    ap.add_argument("--speakers", type=int, default=4)
+    ap.add_argument("--repeats", type=int, default=3, help="runs per measurement; the median is reported")
+    ap.add_argument("--out", type=Path, default=HERE / "results" / "ingest.json")
+    args = ap.parse_args()
+    work = Path(tempfile.mkdtemp(prefix="pats-bench-"))
+    try:
+        raw = args.raw
+        if raw is None:
+            from pats.synth import synthesize
+            raw = work / "raw"
+            synthesize(raw, speakers=args.speakers, minutes=args.minutes, seed=0)
+        frames, segments = _frame_files(raw)
+        decoded, audio_seconds = [], 0.0
+        for p, o, d in segments:
+            try:
+                decoded.append(audio.read_segment(p, o, d))
+                audio_seconds += d
+            except audio.AudioError:
+                pass  # a deliberately broken file of a --faults corpus: ingest rejects it too
+        _parse_only(frames)  # warm the page cache
+        results = {}
+        for jobs in (1, 2):
+            t_json = statistics.median(_timed(_parse_only, _split(frames, jobs), jobs) for _ in range(args.repeats))
+            t_mel = statistics.median(_timed(_mels_only, _split(decoded, jobs), jobs) for _ in range(args.repeats))
+            runs = []
+            for r in range(args.repeats):
+                out = work / f"out{jobs}_{r}"
+                t0 = time.perf_counter()
+                summary = ingest(raw, out, jobs=jobs)
+                runs.append(time.perf_counter() - t0)
+                shutil.rmtree(out)
+            t_e2e = statistics.median(runs)
+            results[f"jobs{jobs}"] = {
+                "seconds_end_to_end": t_e2e, "seconds_json_ceiling": t_json, "seconds_mel_ceiling": t_mel,
+                "frames_per_s": len(frames) / t_e2e, "frames_per_s_ceiling": len(frames) / t_json,
+                "frames_ratio": t_json / t_e2e,
+                "audio_s_per_s": audio_seconds / t_e2e, "audio_s_per_s_ceiling": audio_seconds / t_mel,
+                "audio_ratio": t_mel / t_e2e,
+                "combined_ratio": (t_json + t_mel) / t_e2e,
+                "intervals": summary.ok + summary.partial,
+            }
+        results["scaling_2_jobs"] = results["jobs1"]["seconds_end_to_end"] / results["jobs2"]["seconds_end_to_end"]
+        results["corpus"] = {"source_frames": len(frames), "audio_seconds": audio_seconds, "raw": str(args.raw or "synth"),
+                             "minutes": args.minutes, "speakers": args.speakers}
+        results["machine"] = {"cpus": os.cpu_count(), "python": platform.python_version(), "repeats": args.repeats}
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(results, indent=2) + "\n")
+        j1, j2 = results["jobs1"], results["jobs2"]
+        print(f"ingest: {j1['frames_per_s']:.0f} frames/s ({j1['frames_ratio']:.2f} of JSON-only), "
+              f"{j1['audio_s_per_s']:.0f} s audio/s ({j1['audio_ratio']:.2f} of log-mel-only), "
+              f"{j1['combined_ratio']:.2f} of JSON+log-mel with 1 job; "
+              f"2 jobs {j2['combined_ratio']:.2f} of the 2-process ceiling, {results['scaling_2_jobs']:.2f}x scaling")
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()
