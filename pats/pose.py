@@ -9,23 +9,37 @@ from . import skeleton as sk
 REF_LEN: float = 167.0
 
 
+def _anchor(j: int) -> int | None:
+    """The body wrist a hand point moves with, or None for a body joint."""
+    if j in sk.LEFT_HAND:
+        return sk.LWRIST
+    if j in sk.RIGHT_HAND:
+        return sk.RWRIST
+    return None
+
+
 def fill_missing(times: np.ndarray, kp: np.ndarray) -> np.ndarray:
     """Fill keypoints of confidence 0 by linear interpolation over time, their confidence kept at 0.
 
-    `kp` is (F, 52, 3) at `times` (F,). Before the first and after the last detection a joint holds its
-    nearest detected position; a joint never detected takes its parent's filled position.
+    `kp` is (F, 52, 3) at `times` (F,). Body joints are interpolated in image coordinates; hand points
+    relative to their body wrist (filled first), so a hand missed for a while moves with the arm.
+    Before the first and after the last detection a joint holds its nearest detected value; a joint
+    never detected takes its parent's filled position.
     """
     out = kp.astype(np.float64, copy=True)
     never: list[int] = []
-    for j in range(sk.N_JOINTS):
+    for j in range(sk.N_JOINTS):  # body joints (0-9) come first, so wrists are filled before hands
         seen = out[:, j, 2] > 0
         if seen.all():
             continue
         if not seen.any():
             never.append(j)
             continue
+        a = _anchor(j)
+        base = out[:, a, :2] if a is not None else np.zeros((len(out), 2))
         for c in (0, 1):
-            out[~seen, j, c] = np.interp(times[~seen], times[seen], out[seen, j, c])
+            rel = out[seen, j, c] - base[seen, c]
+            out[~seen, j, c] = np.interp(times[~seen], times[seen], rel) + base[~seen, c]
         out[~seen, j, 2] = 0.0
     for j in never:  # parents precede children in the PATS order, so one pass suffices
         parent = sk.PARENTS[j]

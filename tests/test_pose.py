@@ -79,3 +79,13 @@ def test_resample_marks_interpolated_confidence_zero():
     assert out[3, 5, 2] == 1  # between frames 0 and 1, both detected
     assert out[4, 5, 2] == 1  # exactly on frame 3, next to the dropped one
     assert (out[:, 4, 2] == 1).all()
+
+
+def test_a_missed_hand_moves_with_its_wrist():
+    times = np.arange(5) / 10
+    kp = np.ones((5, 52, 3))
+    kp[:, sk.RWRIST, 0] = [0, 100, 200, 300, 400]
+    kp[:, sk.RHAND_ROOT, 0] = kp[:, sk.RWRIST, 0] + 5  # the hand 5 px right of the wrist
+    kp[1:4, sk.RHAND_ROOT, 2] = 0  # missed while the arm sweeps
+    out = pose.fill_missing(times, kp)
+    assert out[:, sk.RHAND_ROOT, 0].tolist() == [5, 105, 205, 305, 405]
