@@ -1,6 +1,6 @@
 """Ingest throughput against ceilings measured in the same run on the same files.
 
-Usage: python benchmarks/ingest_bench.py [--raw RAW] [--minutes 10] [--speakers 4] [--repeats 3]
+Usage: python benchmarks/ingest_bench.py [--raw RAW] [--minutes 30] [--speakers 4] [--repeats 3]
 
 Ceilings: (1) parsing the same OpenPose JSON alone (read + simdjson + arrays, nothing else);
 (2) computing the same log-mels alone on audio decoded beforehand. End to end: `pats ingest` with
@@ -64,14 +64,25 @@ def _mels_only(decoded: list[tuple[np.ndarray, int]]) -> int:
     return sum(audio.log_mel_400(y, sr).shape[0] + audio.log_mel_512(y, sr).shape[0] for y, sr in decoded)
 
 
+_SHARED: dict = {}
+
+
+def _run_part(i: int) -> int:
+    return _SHARED["fn"](_SHARED["parts"][i])
+
+
 def _timed(fn, parts: list, jobs: int) -> float:
-    t0 = time.perf_counter()
+    """Seconds for `jobs` processes to run fn over their parts; forked children inherit the parts unpickled."""
     if jobs == 1:
+        t0 = time.perf_counter()
         fn(parts[0])
-    else:
-        with mp.get_context("fork").Pool(jobs) as pool:
-            pool.map(fn, parts)
-    return time.perf_counter() - t0
+        return time.perf_counter() - t0
+    _SHARED.update(fn=fn, parts=parts)
+    with mp.get_context("fork").Pool(jobs) as pool:
+        pool.map(abs, range(jobs))  # start the workers outside the timed part
+        t0 = time.perf_counter()
+        pool.map(_run_part, range(jobs), chunksize=1)
+        return time.perf_counter() - t0
 
 
 def _split(items: list, jobs: int) -> list[list]:
@@ -81,7 +92,7 @@ def _split(items: list, jobs: int) -> list[list]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--raw", type=Path, help="raw corpus to ingest [default: generate one with pats synth]")
-    ap.add_argument("--minutes", type=float, default=10.0)
+    ap.add_argument("--minutes", type=float, default=30.0)
     ap.add_argument("--speakers", type=int, default=4)
     ap.add_argument("--repeats", type=int, default=3, help="runs per measurement; the median is reported")
     ap.add_argument("--out", type=Path, default=HERE / "results" / "ingest.json")

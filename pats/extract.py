@@ -1,7 +1,7 @@
 """Per-interval extraction: one interval's raw files (OpenPose JSON, audio, words) into aligned arrays."""
 from __future__ import annotations
 
-import hashlib
+import zlib
 import os
 from dataclasses import asdict, dataclass, field
 from functools import lru_cache
@@ -42,11 +42,11 @@ class Extracted:
 
 @lru_cache(maxsize=64)
 def _file_digest(path: str, size: int, mtime_ns: int) -> str:
-    h = hashlib.blake2b(digest_size=16)
+    crc = 0
     with open(path, "rb") as f:
         while block := f.read(1 << 20):
-            h.update(block)
-    return h.hexdigest()
+            crc = zlib.crc32(block, crc)
+    return f"{crc:08x}"
 
 
 @lru_cache(maxsize=8)
@@ -64,7 +64,7 @@ def read_words(path: str | os.PathLike) -> transcripts.Words:
 
 
 def file_digest(path: str | os.PathLike) -> str:
-    """Content hash of a file, computed once per process for an unchanged file."""
+    """CRC-32 of a file's bytes (hex), computed once per process for an unchanged file."""
     st = os.stat(path)
     return _file_digest(str(path), st.st_size, st.st_mtime_ns)
 
@@ -95,20 +95,19 @@ def _pose(task: Task, raw: Path, settings: Settings, reject: _Rejector, sources:
                f"no frame files for source frames {core_lo}-{core_hi - 1} ({task.start:.3f}-{task.end:.3f} s "
                f"at {task.fps:g} fps) matching {settings.pattern!r}", "interval rejected")
         return None
-    digest = hashlib.blake2b(digest_size=16)
+    crc = 0  # CRC-32 over every frame file's name and bytes: cheap next to parsing, enough to see a change
     people = []
     for i in positions:
         path = index.path(i)
         try:
             kp, data = openpose.read_frame(path)
-            digest.update(index.names[i].encode() + b"\x00")
-            digest.update(data)
+            crc = zlib.crc32(data, zlib.crc32(index.names[i].encode(), crc))
         except openpose.OpenPoseError as exc:
             reject("pose", os.path.relpath(path, raw), "json_invalid", str(exc).split(": ", 1)[-1], "frame dropped")
             kp = np.zeros((0, sk.N_JOINTS, 3), np.float32)
         people.append(kp)
     sources.append({"role": "keypoints", "path": folder, "frames": [int(numbers[0]), int(numbers[-1])],
-                    "digest": digest.hexdigest()})
+                    "crc32": f"{crc:08x}"})
     tracked = openpose.track_speaker(people)
     core = (numbers >= core_lo) & (numbers < core_hi)
     seen = int((tracked[core, :, 2].max(axis=1) > 0).sum())
@@ -140,7 +139,7 @@ def _audio(task: Task, raw: Path, settings: Settings, n: int, reject: _Rejector,
     try:
         y, sr = audio.read_segment(path, task.audio.offset, task.duration)
         sources.append({"role": "audio", "path": task.audio.path, "offset": task.audio.offset,
-                        "digest": file_digest(path)})
+                        "crc32": file_digest(path)})
         out = audio.features(y, sr, n, alignment.FPS, settings.resample)
     except (audio.AudioError, OSError) as exc:
         reject("audio", task.audio.path, "audio_undecodable", str(exc).replace(str(path) + ": ", ""),
@@ -158,7 +157,7 @@ def _text(task: Task, raw: Path, n: int, reject: _Rejector, sources: list) -> di
         try:
             words = read_words(path)
             sources.append({"role": "transcript", "path": task.transcript.path, "offset": task.transcript.offset,
-                            "digest": file_digest(path)})
+                            "crc32": file_digest(path)})
         except (transcripts.TranscriptError, OSError) as exc:
             reject("text", task.transcript.path, "transcript_unreadable", str(exc).replace(str(path) + ": ", ""),
                    "modality missing")

@@ -14,7 +14,7 @@ from pathlib import Path
 import pandas as pd
 
 from . import __version__, alignment, audio, pose, shards, transcripts
-from .extract import Extracted, Settings, extract
+from .extract import Extracted, Settings, extract, read_words
 from .raw import RawCorpus, Task, video_key
 from .rejects import Reject
 from .rejects import table as rejects_table
@@ -100,7 +100,7 @@ def _work(task: Task) -> Extracted:
 
 def _words_of(path: str) -> list[str]:
     try:
-        return transcripts.read_words(path).word.tolist()
+        return read_words(path).word.tolist()  # the cached reader: a one-job run parses each file once
     except (transcripts.TranscriptError, OSError):
         return []  # reported by the interval that uses it
 

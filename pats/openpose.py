@@ -185,19 +185,20 @@ def track_speaker(people: list[np.ndarray]) -> np.ndarray:
         return out
     out[seed] = people[seed][int(np.argmax(scores[seed]))]
     for order in (range(seed + 1, n), range(seed - 1, -1, -1)):
-        ref = _centre(out[seed])
+        last = seed  # the latest frame picked; its centre is only needed where there is a choice
         for f in order:
             cands = people[f]
             if len(cands) == 0:
                 continue
-            if len(cands) == 1 or ref is None:
-                pick = int(np.argmax(scores[f]))
-            else:
-                dist = [np.inf if (c := _centre(p)) is None else float(np.hypot(*(c - ref))) for p in cands]
+            pick = 0
+            if len(cands) > 1:
+                ref = _centre(out[last])
+                dist = [np.inf if ref is None or (c := _centre(p)) is None else float(np.hypot(*(c - ref)))
+                        for p in cands]
                 pick = int(np.argmin(dist)) if np.isfinite(min(dist)) else int(np.argmax(scores[f]))
             out[f] = cands[pick]
-            centre = _centre(out[f])
-            ref = ref if centre is None else centre
+            if out[f, sk.NECK, 2] > 0 or _centre(out[f]) is not None:
+                last = f
     return out
 
 

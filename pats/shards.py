@@ -1,7 +1,7 @@
 """HDF5 shards: many intervals per file, written atomically, and the corpus manifest derived from them."""
 from __future__ import annotations
 
-import hashlib
+import zlib
 import json
 import os
 from pathlib import Path
@@ -47,12 +47,12 @@ MANIFEST_COLUMNS: tuple[str, ...] = (
 
 
 def checksum(array: np.ndarray) -> str:
-    """A short content hash of an array (strings hashed as UTF-8, NUL-separated)."""
+    """CRC-32 (hex) of an array's bytes (strings as UTF-8, NUL-separated): detects damage, cheaply."""
     if array.dtype.kind in "OUS":
         data = "\x00".join(str(x) for x in array.tolist()).encode()
     else:
-        data = np.ascontiguousarray(array).tobytes()
-    return hashlib.blake2b(data, digest_size=16).hexdigest()
+        data = np.ascontiguousarray(array).data
+    return f"{zlib.crc32(data):08x}"
 
 
 def _fsync_dir(path: Path) -> None:

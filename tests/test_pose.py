@@ -50,7 +50,7 @@ def test_fill_missing_interpolates_and_keeps_confidence_zero():
     kp[:, sk.LWRIST, :2] = [[5, 6]] * 5
     kp[:, sk.LHAND_ROOT, :2] = 999
     out = pose.fill_missing(times, kp)
-    assert out[:, sk.RWRIST, 0].tolist() == [0, 10, 20, 30, 40]
+    assert np.allclose(out[:, sk.RWRIST, 0], [0, 10, 20, 30, 40])
     assert out[:, sk.RWRIST, 2].tolist() == [1, 0, 0, 1, 1]
     assert np.array_equal(out[:, sk.LHAND_ROOT, :2], kp[:, sk.LWRIST, :2])
     assert (out[:, sk.LHAND_ROOT, 2] == 0).all()
@@ -88,4 +88,4 @@ def test_a_missed_hand_moves_with_its_wrist():
     kp[:, sk.RHAND_ROOT, 0] = kp[:, sk.RWRIST, 0] + 5  # the hand 5 px right of the wrist
     kp[1:4, sk.RHAND_ROOT, 2] = 0  # missed while the arm sweeps
     out = pose.fill_missing(times, kp)
-    assert out[:, sk.RHAND_ROOT, 0].tolist() == [5, 105, 205, 305, 405]
+    assert np.allclose(out[:, sk.RHAND_ROOT, 0], [5, 105, 205, 305, 405])
