@@ -71,6 +71,11 @@ def _run_part(i: int) -> int:
     return _SHARED["fn"](_SHARED["parts"][i])
 
 
+def _decode_only(segments: list[tuple[str, float, float]]) -> int:
+    """Not a ceiling of the issue's, but work ingest must do too: decoding the audio segments."""
+    return sum(len(audio.read_segment(p, o, d)[0]) for p, o, d in segments)
+
+
 def _timed(fn, parts: list, jobs: int) -> float:
     """Seconds for `jobs` processes to run fn over their parts; forked children inherit the parts unpickled."""
     if jobs == 1:
@@ -105,11 +110,12 @@ def main() -> None:
             raw = work / "raw"
             synthesize(raw, speakers=args.speakers, minutes=args.minutes, seed=0)
         frames, segments = _frame_files(raw)
-        decoded, audio_seconds = [], 0.0
+        decoded, audio_seconds, good = [], 0.0, []
         for p, o, d in segments:
             try:
                 decoded.append(audio.read_segment(p, o, d))
                 audio_seconds += d
+                good.append((p, o, d))
             except audio.AudioError:
                 pass  # a deliberately broken file of a --faults corpus: ingest rejects it too
         _parse_only(frames)  # warm the page cache
@@ -117,6 +123,7 @@ def main() -> None:
         for jobs in (1, 2):
             t_json = statistics.median(_timed(_parse_only, _split(frames, jobs), jobs) for _ in range(args.repeats))
             t_mel = statistics.median(_timed(_mels_only, _split(decoded, jobs), jobs) for _ in range(args.repeats))
+            t_dec = statistics.median(_timed(_decode_only, _split(good, jobs), jobs) for _ in range(args.repeats))
             runs = []
             for r in range(args.repeats):
                 out = work / f"out{jobs}_{r}"
@@ -132,6 +139,7 @@ def main() -> None:
                 "audio_s_per_s": audio_seconds / t_e2e, "audio_s_per_s_ceiling": audio_seconds / t_mel,
                 "audio_ratio": t_mel / t_e2e,
                 "combined_ratio": (t_json + t_mel) / t_e2e,
+                "seconds_decode": t_dec, "with_decode_ratio": (t_json + t_mel + t_dec) / t_e2e,
                 "intervals": summary.ok + summary.partial,
             }
         results["scaling_2_jobs"] = results["jobs1"]["seconds_end_to_end"] / results["jobs2"]["seconds_end_to_end"]
@@ -143,7 +151,7 @@ def main() -> None:
         j1, j2 = results["jobs1"], results["jobs2"]
         print(f"ingest: {j1['frames_per_s']:.0f} frames/s ({j1['frames_ratio']:.2f} of JSON-only), "
               f"{j1['audio_s_per_s']:.0f} s audio/s ({j1['audio_ratio']:.2f} of log-mel-only), "
-              f"{j1['combined_ratio']:.2f} of JSON+log-mel with 1 job; "
+              f"{j1['combined_ratio']:.2f} of JSON+log-mel ({j1['with_decode_ratio']:.2f} counting decoding) with 1 job; "
               f"2 jobs {j2['combined_ratio']:.2f} of the 2-process ceiling, {results['scaling_2_jobs']:.2f}x scaling")
     finally:
         shutil.rmtree(work, ignore_errors=True)

@@ -28,6 +28,11 @@ def source_frame_range(start: float, end: float, fps: float) -> tuple[int, int]:
     return first, last
 
 
+def source_frames_inside(start: float, end: float, fps: float) -> tuple[int, int]:
+    """Source frame numbers [first, stop) whose times n / fps lie in [start, end)."""
+    return math.ceil(start * fps - _EPS), math.ceil(end * fps - _EPS)
+
+
 def frame_of(t: np.ndarray | float, fps: float = FPS) -> np.ndarray:
     """Index of the frame at or before time t (seconds from the interval start): floor(t * fps)."""
     return np.floor(np.asarray(t, dtype=np.float64) * fps + _EPS).astype(np.int64)

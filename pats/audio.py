@@ -78,7 +78,7 @@ SILENCE_FLOOR_DBFS = -55.0
 SILENCE_RANGE_DB = 40.0
 SILENCE_RULE: dict = {
     "sr": SILENCE_SR,
-    "resample": "soxr_hq to 16 kHz, as log_mel_400; 16 kHz input is used as is",
+    "resample": "the 16 kHz signal of log_mel_400 (same resampler; soxr_hq by default)",
     "subframe_samples": SILENCE_SUBFRAME,
     "subframe_grid": "from the first sample of each pose frame; a trailing partial sub-frame is dropped",
     "pose_frame": "16 kHz samples [round(t * 16000 / fps), round((t + 1) * 16000 / fps))",

@@ -86,8 +86,7 @@ def _pose(task: Task, raw: Path, settings: Settings, reject: _Rejector, sources:
         return None
     lo, hi = alignment.source_frame_range(task.start, task.end, task.fps)
     positions = index.between(lo, hi)
-    core_lo = int(np.ceil(task.start * task.fps - 1e-6))
-    core_hi = int(np.ceil(task.end * task.fps - 1e-6))  # frames core_lo .. core_hi-1 lie in [start, end)
+    core_lo, core_hi = alignment.source_frames_inside(task.start, task.end, task.fps)
     numbers = index.numbers[positions.start : positions.stop]
     expected = core_hi - core_lo
     if not ((numbers >= core_lo) & (numbers < core_hi)).any():

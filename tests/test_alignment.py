@@ -32,3 +32,8 @@ def test_frame_tokens_repeat_ids_over_their_frames():
 def test_source_frame_range_has_one_frame_of_margin():
     assert al.source_frame_range(1.0, 2.0, 30.0) == (29, 61)
     assert al.source_frame_range(0.0, 1.0, 25.0) == (0, 26)
+
+
+def test_source_frames_inside_are_the_half_open_interval():
+    assert al.source_frames_inside(1.0, 2.0, 30.0) == (30, 60)
+    assert al.source_frames_inside(0.5, 7.5, 29.97) == (15, 225)
