@@ -84,6 +84,9 @@ class Corpus:
         offset, length = int(row[f"{group}_offset"]), int(row[f"{group}_length"])
         if length == 0 and shards.MODALITY[group] in str(row["missing"]).split(";"):
             raise CorpusError(f"interval {interval_id!r} has no {shards.MODALITY[group]} (see rejects.csv)")
+        if length == 0 and group in shards.OPTIONAL_GROUPS:
+            raise CorpusError(f"{self.path}: interval {interval_id!r} has no {key} (ingest does not compute it; "
+                              "a corpus imported from the PATS release has it)")
         stop = length if stop is None else min(stop, length)
         ds = self._file(row["shard"])[key]
         window = slice(offset + start, offset + max(start, stop))

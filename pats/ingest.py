@@ -14,6 +14,7 @@ from pathlib import Path
 import pandas as pd
 
 from . import __version__, alignment, audio, pose, shards, transcripts
+from .corpus import read_manifest
 from .extract import Extracted, Settings, extract, read_words
 from .raw import RawCorpus, Task, video_key
 from .rejects import Reject
@@ -207,6 +208,12 @@ def ingest(raw: str | os.PathLike, out: str | os.PathLike, jobs: int | None = No
                      "split": rec.get("dataset", "").strip(), "status": "rejected", "missing": "pose;audio;text",
                      "shard": ""})
     manifest = shards.manifest_frame(rows)
+    previous = out / shards.MANIFEST
+    if previous.is_file():  # keep an earlier `pats split` assignment of the intervals still here
+        old = read_manifest(previous)
+        kept = dict(zip(old["interval_id"] + "\x00" + old["dataset"], old["split"]))
+        keys = manifest["interval_id"].fillna("") + "\x00" + manifest["dataset"].fillna("")
+        manifest["split"] = [kept.get(k, s) for k, s in zip(keys, manifest["split"])]
     all_rejects = sorted(row_rejects + [Reject(**d) for rec in rows for d in rec.get("rejects", [])],
                          key=lambda r: (r.row, r.modality, r.file))
     vocab.save(out / shards.VOCAB)

@@ -27,6 +27,8 @@ KEYS: dict[str, tuple[str, tuple[int, ...], object, int]] = {
     "audio/log_mel_512": ("log_mel_512", (128,), np.float32, 256),
     "audio/silence": ("silence", (), np.uint8, 4096),
     "text/tokens": ("tokens", (), np.int32, 4096),
+    "text/bert": ("bert", (768,), np.float32, 64),
+    "text/w2v": ("w2v", (300,), np.float32, 128),
     "text/words/word": ("words", (), _STR, 1024),
     "text/words/start": ("words", (), np.float64, 1024),
     "text/words/end": ("words", (), np.float64, 1024),
@@ -34,11 +36,15 @@ KEYS: dict[str, tuple[str, tuple[int, ...], object, int]] = {
     "text/words/end_frame": ("words", (), np.int32, 1024),
 }
 GROUPS: tuple[str, ...] = tuple(dict.fromkeys(g for g, *_ in KEYS.values()))
+GROUP_KEYS: dict[str, list[str]] = {g: [k for k, v in KEYS.items() if v[0] == g] for g in GROUPS}
 #: The modality each group belongs to; a missing modality leaves all its groups empty.
 MODALITY: dict[str, str] = {
     "pose": "pose", "log_mel_400": "audio", "log_mel_512": "audio", "silence": "audio",
-    "tokens": "text", "words": "text",
+    "tokens": "text", "bert": "text", "w2v": "text", "words": "text",
 }
+#: Groups that a corpus may lack entirely (ingest computes no BERT or word2vec features; an import of the
+#: PATS release has them): length 0 for every interval, and reading them is an error, not an empty array.
+OPTIONAL_GROUPS: tuple[str, ...] = ("bert", "w2v")
 #: Manifest columns, in order. `<group>_offset` / `<group>_length` locate each group's rows in the shard.
 MANIFEST_COLUMNS: tuple[str, ...] = (
     "row", "interval_id", "speaker", "video", "dataset", "split", "start", "end", "duration", "status",
@@ -87,7 +93,7 @@ class ShardWriter:
         record = dict(record)
         sums = {}
         for group in GROUPS:
-            keys = [k for k, v in KEYS.items() if v[0] == group]
+            keys = GROUP_KEYS[group]
             present = [k for k in keys if k in arrays]
             if present and len(present) != len(keys):
                 raise ValueError(f"group {group!r} needs all of {keys}, got {present}")
