@@ -135,6 +135,53 @@ def synth(out: str, speakers: int, minutes: float, seed: int, styles: str | None
                f"in {report.elapsed_s:.1f} s")
 
 
+def _split_table(corpus) -> str:
+    table = corpus.summary()
+    if not len(table):
+        return "no intervals"
+    wide = table.pivot_table(index="speaker", columns="split", values=["intervals", "hours"], aggfunc="sum",
+                             fill_value=0)
+    return wide.to_string(float_format=lambda x: f"{x:.3f}")
+
+
+@main.command()
+@click.argument("corpus", type=click.Path(exists=True, file_okay=False))
+@click.option("--by", type=click.Choice(["predefined", "ratio", "file"]), default="predefined", show_default=True,
+              help="predefined: the interval table's dataset column; ratio: seeded, per speaker, whole videos; "
+                   "file: a CSV with columns interval_id, split.")
+@click.option("--ratios", default="0.7,0.1", show_default=True, help="Train and dev shares for --by ratio; test gets the rest.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed for --by ratio.")
+@click.option("--file", "list_file", type=click.Path(exists=True, dir_okay=False), help="The list for --by file.")
+@click.option("--speakers", default=None, help="Comma-separated speakers that must have data in every split.")
+def split(corpus: str, by: str, ratios: str, seed: int, list_file: str | None, speakers: str | None) -> None:
+    """Assign train/dev/test to every interval of a corpus and write it into its manifest.
+
+    No video is ever split across two splits by --by ratio; the same corpus and seed give the same split on
+    any machine. Prints intervals and hours per speaker and split.
+
+    \b
+    Example:
+      pats split corpus/ --by ratio --ratios 0.7,0.1 --seed 0
+    """
+    from pats.splits import SplitError, split as run
+
+    try:
+        shares = [float(x) for x in ratios.split(",")]
+    except ValueError:
+        raise click.ClickException(f"--ratios {ratios!r}: give two numbers such as 0.7,0.1") from None
+    names = [n.strip() for n in speakers.split(",")] if speakers else None
+    try:
+        result = run(corpus, by=by, ratios=shares, seed=seed, file=list_file, speakers=names)
+    except SplitError as exc:
+        raise click.ClickException(str(exc)) from None
+    click.echo(_split_table(result))
+    from pats.splits import missing_splits
+    gaps = missing_splits(result.manifest, sorted(set(result.manifest.speaker[result.manifest.status != "rejected"])))
+    if gaps:
+        click.echo("note: no data for " + "; ".join(gaps))
+    click.echo(f"split written to {corpus}/manifest.csv (digest {result.info['split']['digest']})")
+
+
 @main.command()
 @click.argument("corpus", type=click.Path(exists=True, file_okay=False))
 def info(corpus: str) -> None:
