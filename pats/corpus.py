@@ -1,6 +1,7 @@
 """Reading an ingested corpus: the manifest, the rejects, and any array of any interval."""
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from pathlib import Path
@@ -25,6 +26,13 @@ def read_manifest(path: str | os.PathLike) -> pd.DataFrame:
     numeric = [c for c in shards.MANIFEST_COLUMNS if c not in _TEXT_COLUMNS]
     return pd.read_csv(path, dtype={c: str for c in _TEXT_COLUMNS}, keep_default_na=False,
                        na_values={c: [""] for c in numeric})
+
+
+def split_digest(manifest: pd.DataFrame) -> str:
+    """A hash of the (interval_id, split) pairs of the ingested intervals, for provenance."""
+    ok = manifest[manifest["status"] != "rejected"].sort_values("interval_id")
+    text = "\n".join(f"{i}\t{s}" for i, s in zip(ok["interval_id"], ok["split"]))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 class Corpus:

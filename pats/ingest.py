@@ -14,7 +14,7 @@ from pathlib import Path
 import pandas as pd
 
 from . import __version__, alignment, audio, pose, shards, transcripts
-from .corpus import read_manifest
+from .corpus import read_manifest, split_digest
 from .extract import Extracted, Settings, extract, read_words
 from .raw import RawCorpus, Task, video_key
 from .rejects import Reject
@@ -209,7 +209,8 @@ def ingest(raw: str | os.PathLike, out: str | os.PathLike, jobs: int | None = No
                      "shard": ""})
     manifest = shards.manifest_frame(rows)
     previous = out / shards.MANIFEST
-    if previous.is_file():  # keep an earlier `pats split` assignment of the intervals still here
+    kept_split = previous.is_file()
+    if kept_split:  # keep an earlier `pats split` assignment of the intervals still here
         old = read_manifest(previous)
         kept = dict(zip(old["interval_id"] + "\x00" + old["dataset"], old["split"]))
         keys = manifest["interval_id"].fillna("") + "\x00" + manifest["dataset"].fillna("")
@@ -219,11 +220,16 @@ def ingest(raw: str | os.PathLike, out: str | os.PathLike, jobs: int | None = No
     vocab.save(out / shards.VOCAB)
     shards.write_csv_atomic(rejects_table(all_rejects), out / shards.REJECTS)
     shards.write_csv_atomic(manifest, out / shards.MANIFEST)
-    shards.write_text_atomic(json.dumps({
+    info = {
         "format": "pats-corpus", "schema_version": shards.SCHEMA_VERSION, "pats_version": __version__,
         "source_table": corpus.table_path.name, "params": params, "vocab_digest": vocab.digest(),
         "shards": [name for name, _ in plan], "intervals": int((manifest["status"] != "rejected").sum()),
-    }, indent=2, sort_keys=True) + "\n", out / shards.CORPUS_JSON)
+    }
+    if kept_split and (out / shards.CORPUS_JSON).is_file():  # keep the provenance of the kept split
+        earlier = json.loads((out / shards.CORPUS_JSON).read_text(encoding="utf-8")).get("split")
+        if earlier:
+            info["split"] = dict(earlier, digest=split_digest(manifest))
+    shards.write_text_atomic(json.dumps(info, indent=2, sort_keys=True) + "\n", out / shards.CORPUS_JSON)
 
     counts = manifest["status"].value_counts()
     summary.ok, summary.partial, summary.rejected = (int(counts.get(k, 0)) for k in ("ok", "partial", "rejected"))

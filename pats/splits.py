@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from . import shards
-from .corpus import Corpus
+from .corpus import Corpus, split_digest
 
 SPLITS = ("train", "dev", "test")
 METHODS = ("predefined", "ratio", "file")
@@ -85,13 +85,6 @@ def predefined(manifest: pd.DataFrame) -> pd.Series:
         raise SplitError(f"the interval table's dataset column holds {', '.join(map(repr, bad[:5]))}, "
                          "not only train/dev/test: use --by ratio or --by file")
     return manifest["dataset"].astype(object)
-
-
-def split_digest(manifest: pd.DataFrame) -> str:
-    """A hash of the (interval_id, split) pairs of the ingested intervals, for provenance."""
-    ok = manifest[manifest["status"] != "rejected"].sort_values("interval_id")
-    text = "\n".join(f"{i}\t{s}" for i, s in zip(ok["interval_id"], ok["split"]))
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def missing_splits(manifest: pd.DataFrame, speakers: Sequence[str]) -> list[str]:

@@ -70,5 +70,8 @@ def test_reingest_keeps_the_split(corpus_dir, tmp_path):
     raw, _ = corpus_dir
     path = _copy(corpus_dir, tmp_path)
     before = split(path, by="ratio", seed=3).manifest["split"].tolist()
+    digest = Corpus(path).info["split"]["digest"]
     ingest(raw, path, jobs=1)
-    assert Corpus(path).manifest["split"].tolist() == before
+    after = Corpus(path)
+    assert after.manifest["split"].tolist() == before
+    assert after.info["split"]["by"] == "ratio" and after.info["split"]["digest"] == digest
