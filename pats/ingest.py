@@ -91,12 +91,20 @@ def _digest(obj: object) -> str:
 _STATE: dict = {}
 
 
-def _init(raw: str, settings: Settings) -> None:
-    _STATE.update(raw=Path(raw), settings=settings)
+def _init(raw: str, settings: Settings, words: list[str] | None) -> None:
+    _STATE.update(raw=Path(raw), settings=settings, vocab=None if words is None else Vocabulary(words[2:]))
 
 
 def _work(task: Task) -> Extracted:
-    return extract(task, _STATE["raw"], _STATE["settings"])
+    """One interval, finished in the worker: arrays, `text/tokens` from the corpus vocabulary, checksums."""
+    result = extract(task, _STATE["raw"], _STATE["settings"])
+    arrays = result.arrays
+    if "text/words/word" in arrays:
+        ids = _STATE["vocab"].ids(arrays["text/words/word"].tolist())
+        arrays["text/tokens"] = alignment.frame_tokens(
+            ids, arrays["text/words/start_frame"], arrays["text/words/end_frame"], result.record["n_frames"])
+    result.record["checksums"] = {key: shards.checksum(a) for key, a in arrays.items()}
+    return result
 
 
 def _words_of(path: str) -> list[str]:
@@ -107,24 +115,17 @@ def _words_of(path: str) -> list[str]:
 
 
 @contextmanager
-def _mapper(jobs: int, raw: Path, settings: Settings) -> Iterator[Callable]:
+def _mapper(jobs: int, raw: Path, settings: Settings, vocab: Vocabulary | None = None) -> Iterator[Callable]:
     """An ordered map, in this process for one job, else over a pool of `jobs` worker processes."""
+    args = (str(raw), settings, None if vocab is None else vocab.words)
     if jobs <= 1:
-        _init(str(raw), settings)
+        _init(*args)
         yield map
         return
     # fork where the platform has it: workers start in milliseconds with every module already imported
     method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
-    with mp.get_context(method).Pool(jobs, initializer=_init, initargs=(str(raw), settings)) as pool:
+    with mp.get_context(method).Pool(jobs, initializer=_init, initargs=args) as pool:
         yield lambda fn, items: pool.imap(fn, items, chunksize=1)
-
-
-def _add_tokens(result: Extracted, vocab: Vocabulary) -> None:
-    arrays = result.arrays
-    if "text/words/word" in arrays:
-        ids = vocab.ids(arrays["text/words/word"].tolist())
-        arrays["text/tokens"] = alignment.frame_tokens(
-            ids, arrays["text/words/start_frame"], arrays["text/words/end_frame"], result.record["n_frames"])
 
 
 def _reusable(shard_dir: Path, digests: dict[str, str]) -> dict[str, list[dict]]:
@@ -161,9 +162,10 @@ def ingest(raw: str | os.PathLike, out: str | os.PathLike, jobs: int | None = No
     except OSError as exc:
         raise IngestError(f"{out}: cannot create the output folder ({exc.strerror})") from None
 
-    with _mapper(jobs, raw, settings) as pmap:
-        files = sorted({str(raw / t.transcript.path) for t in tasks if t.transcript is not None})
+    files = sorted({str(raw / t.transcript.path) for t in tasks if t.transcript is not None})
+    with _mapper(min(jobs, len(files)), raw, settings) as pmap:
         vocab = Vocabulary.build(w for words in pmap(_words_of, files) for w in words)
+    with _mapper(jobs, raw, settings, vocab) as pmap:
         params = feature_params(settings)
         plan = plan_shards(tasks, shard_seconds)
         digests = {name: _digest([params, vocab.digest(), [asdict(t) for t in group]]) for name, group in plan}
@@ -184,7 +186,6 @@ def ingest(raw: str | os.PathLike, out: str | os.PathLike, jobs: int | None = No
                     result = next(results)
                     if strict and result.rejects:
                         raise IngestError(result.rejects[0].message())
-                    _add_tokens(result, vocab)
                     stored.append(writer.add(result.record, result.arrays))
                     done += 1
                     if progress:

@@ -89,8 +89,12 @@ class ShardWriter:
         self._pending_bytes = 0
 
     def add(self, record: dict, arrays: dict[str, np.ndarray]) -> dict:
-        """Append one interval's arrays (any subset of KEYS; absent groups get length 0); returns the record stored."""
+        """Append one interval's arrays (any subset of KEYS; absent groups get length 0); returns the record stored.
+
+        `record["checksums"]`, if given, must hold `checksum()` of every array (a worker computes them).
+        """
         record = dict(record)
+        given = record.get("checksums")
         sums = {}
         for group in GROUPS:
             keys = GROUP_KEYS[group]
@@ -102,7 +106,7 @@ class ShardWriter:
                 a = np.asarray(arrays[key])
                 if len(a) != n:
                     raise ValueError(f"{key}: {len(a)} rows, expected {n} like the rest of group {group!r}")
-                sums[key] = checksum(a)
+                sums[key] = given[key] if given is not None else checksum(a)
                 self._pending[key].append(a)
                 self._pending_bytes += a.nbytes
             record[f"{group}_offset"], record[f"{group}_length"] = self._sizes[group], n
