@@ -9,20 +9,28 @@ from . import skeleton as sk
 REF_LEN: float = 167.0
 
 
-def _anchor(j: int) -> int | None:
-    """The body wrist a hand point moves with, or None for a body joint."""
+def _forearm(j: int) -> tuple[int, int] | None:
+    """The (elbow, wrist) a hand point moves with, or None for a body joint."""
     if j in sk.LEFT_HAND:
-        return sk.LWRIST
+        return sk.LELBOW, sk.LWRIST
     if j in sk.RIGHT_HAND:
-        return sk.RWRIST
+        return sk.RELBOW, sk.RWRIST
     return None
+
+
+def _forearm_frame(out: np.ndarray, elbow: int, wrist: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per frame: the wrist, and the forearm's direction and normal, each as long as the forearm."""
+    d = out[:, wrist, :2] - out[:, elbow, :2]
+    d[np.hypot(d[:, 0], d[:, 1]) == 0] = [0.0, 1.0]  # a degenerate forearm: image axes
+    return out[:, wrist, :2], d, np.stack([-d[:, 1], d[:, 0]], axis=1)
 
 
 def fill_missing(times: np.ndarray, kp: np.ndarray) -> np.ndarray:
     """Fill keypoints of confidence 0 by linear interpolation over time, their confidence kept at 0.
 
     `kp` is (F, 52, 3) at `times` (F,). Body joints are interpolated in image coordinates; hand points
-    relative to their body wrist (filled first), so a hand missed for a while moves with the arm.
+    in the frame of their forearm (origin the wrist, axes along and across elbow→wrist, in forearm
+    lengths; body joints are filled first), so a hand missed for a while moves and turns with the arm.
     Before the first and after the last detection a joint holds its nearest detected value; a joint
     never detected takes its parent's filled position.
     """
@@ -35,11 +43,17 @@ def fill_missing(times: np.ndarray, kp: np.ndarray) -> np.ndarray:
         if not seen.any():
             never.append(j)
             continue
-        a = _anchor(j)
-        base = out[:, a, :2] if a is not None else np.zeros((len(out), 2))
-        for c in (0, 1):
-            rel = out[seen, j, c] - base[seen, c]
-            out[~seen, j, c] = np.interp(times[~seen], times[seen], rel) + base[~seen, c]
+        arm = _forearm(j)
+        if arm is None:
+            for c in (0, 1):
+                out[~seen, j, c] = np.interp(times[~seen], times[seen], out[seen, j, c])
+        else:
+            origin, along, across = _forearm_frame(out, *arm)
+            rel = out[:, j, :2] - origin
+            scale = (along ** 2).sum(axis=1)
+            local = [(rel * axis).sum(axis=1) / scale for axis in (along, across)]
+            a, b = (np.interp(times[~seen], times[seen], x[seen]) for x in local)
+            out[~seen, j, :2] = origin[~seen] + a[:, None] * along[~seen] + b[:, None] * across[~seen]
         out[~seen, j, 2] = 0.0
     for j in never:  # parents precede children in the PATS order, so one pass suffices
         parent = sk.PARENTS[j]

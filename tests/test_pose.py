@@ -81,11 +81,16 @@ def test_resample_marks_interpolated_confidence_zero():
     assert (out[:, 4, 2] == 1).all()
 
 
-def test_a_missed_hand_moves_with_its_wrist():
+def test_a_missed_hand_moves_and_turns_with_its_forearm():
     times = np.arange(5) / 10
     kp = np.ones((5, 52, 3))
     kp[:, sk.RWRIST, 0] = [0, 100, 200, 300, 400]
-    kp[:, sk.RHAND_ROOT, 0] = kp[:, sk.RWRIST, 0] + 5  # the hand 5 px right of the wrist
+    kp[:, sk.RELBOW, :2] = kp[:, sk.RWRIST, :2] - [0, 50]  # forearm pointing down, translated
+    kp[:, sk.RHAND_ROOT, :2] = kp[:, sk.RWRIST, :2] + [5, 10]
     kp[1:4, sk.RHAND_ROOT, 2] = 0  # missed while the arm sweeps
     out = pose.fill_missing(times, kp)
-    assert np.allclose(out[:, sk.RHAND_ROOT, 0], [5, 105, 205, 305, 405])
+    assert np.allclose(out[:, sk.RHAND_ROOT, :2], kp[:, sk.RWRIST, :2] + [5, 10])
+    # the forearm turns by 90 degrees in the middle frame: the hand turns with it
+    kp[2, sk.RELBOW, :2] = kp[2, sk.RWRIST, :2] - [50, 0]
+    out = pose.fill_missing(times, kp)
+    assert np.allclose(out[2, sk.RHAND_ROOT, :2], kp[2, sk.RWRIST, :2] + [10, -5])
