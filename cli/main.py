@@ -27,6 +27,17 @@ class _Bar:
             self.bar.__exit__(None, None, None)
 
 
+def _run(label: str, fn, errors: tuple[type[Exception], ...], **kwargs):
+    """Call a library function with a progress bar; its expected errors become clean messages."""
+    bar = _Bar(label)
+    try:
+        return fn(progress=bar, **kwargs)
+    except errors as exc:
+        raise click.ClickException(str(exc)) from None
+    finally:
+        bar.close()
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="pats")
 def main() -> None:
@@ -70,15 +81,9 @@ def ingest(raw: str, out: str, jobs: int | None, strict: bool, fps: float | None
     from pats.ingest import IngestError, ingest as run
     from pats.raw import RawCorpusError
 
-    bar = _Bar("ingest")
-    try:
-        summary = run(raw, out, jobs=jobs, strict=strict, fps=fps, shard_seconds=shard_hours * 3600,
-                      settings=Settings(pattern=pattern, min_detected=min_detected, resample=resample),
-                      progress=bar)
-    except (IngestError, RawCorpusError) as exc:
-        bar.close()
-        raise click.ClickException(str(exc)) from None
-    bar.close()
+    summary = _run("ingest", run, (IngestError, RawCorpusError), raw=raw, out=out, jobs=jobs, strict=strict,
+                   fps=fps, shard_seconds=shard_hours * 3600,
+                   settings=Settings(pattern=pattern, min_detected=min_detected, resample=resample))
     for line in summary.lines():
         click.echo(line)
     for r in summary.rejects[:10]:
@@ -121,18 +126,61 @@ def synth(out: str, speakers: int, minutes: float, seed: int, styles: str | None
     unknown = [n for n in names or [] if n not in STYLE_PRESETS]
     if unknown:
         raise click.ClickException(f"unknown style(s) {', '.join(unknown)}; presets: {', '.join(STYLE_PRESETS)}")
-    bar = _Bar("synth")
-    try:
-        report = synthesize(target, speakers=speakers, minutes=minutes, seed=seed, faults=faults, styles=names,
-                            noise=Noise.none() if no_noise else None, speech=speech, progress=bar)
-    except (ValueError, RuntimeError) as exc:
-        bar.close()
-        raise click.ClickException(str(exc)) from None
-    bar.close()
+    report = _run("synth", synthesize, (ValueError, RuntimeError), out=target, speakers=speakers, minutes=minutes,
+                  seed=seed, faults=faults, styles=names, noise=Noise.none() if no_noise else None, speech=speech)
     click.echo(f"wrote {out}: {len(report.speakers)} speakers ({', '.join(report.speakers)}), {report.n_videos} videos, "
                f"{report.n_intervals} intervals, {report.n_frames} OpenPose frames, "
                f"{report.audio_seconds / 60:.1f} min of {report.speech} audio, {report.n_faults} faults "
                f"in {report.elapsed_s:.1f} s")
+
+
+@main.command(name="import")
+@click.argument("pats_dir", type=click.Path(exists=True, file_okay=False))
+@click.argument("out", type=click.Path(file_okay=False))
+@click.option("--speakers", default="all", show_default=True, help="Comma-separated speakers to import, or all.")
+def import_(pats_dir: str, out: str, speakers: str) -> None:
+    """Turn a released PATS folder (processed/<speaker>/<id>.h5 + cmu_intervals_df.csv) into a corpus of shards.
+
+    Keeps pose/*, audio/*, text/tokens, text/bert, text/w2v and the text/meta words (read without
+    running pickled code), honours missing_intervals.h5 and the transforms table, and lists what it
+    could not use in OUT/rejects.csv.
+
+    \b
+    Example:
+      pats import pats/data corpus/ --speakers oliver,noah
+    """
+    from pats.release import ReleaseError, import_release
+
+    names = "all" if speakers == "all" else [n.strip() for n in speakers.split(",")]
+    summary = _run("import", import_release, (ReleaseError, OSError, ValueError), pats_dir=pats_dir, out=out,
+                   speakers=names)
+    for line in summary.lines():
+        click.echo(line)
+
+
+@main.command()
+@click.argument("corpus", type=click.Path(exists=True, file_okay=False))
+@click.argument("out", type=click.Path(file_okay=False))
+@click.option("--layout", type=click.Choice(["pats"]), default="pats", show_default=True,
+              help="The layout to write: pats, the released layout the original loader reads.")
+@click.option("--speakers", default="all", show_default=True, help="Comma-separated speakers to export, or all.")
+def export(corpus: str, out: str, layout: str, speakers: str) -> None:
+    """Write a corpus in the released PATS layout, so code written for the original loader reads it.
+
+    OUT receives cmu_intervals_df.csv, cmu_intervals_df_transforms.csv, missing_intervals.h5 and
+    processed/<speaker>/<interval_id>.h5 with the released keys and dtypes (float64, text/meta).
+
+    \b
+    Example:
+      pats export corpus/ pats_layout/ --layout pats
+    """
+    from pats.release import ReleaseError, write_release
+
+    names = "all" if speakers == "all" else [n.strip() for n in speakers.split(",")]
+    summary = _run("export", write_release, (ReleaseError, OSError, ValueError), source=corpus, out=out,
+                   speakers=names)
+    for line in summary.lines():
+        click.echo(line)
 
 
 def _split_table(corpus) -> str:

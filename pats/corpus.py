@@ -24,8 +24,12 @@ _TEXT_COLUMNS = ("interval_id", "speaker", "video", "dataset", "split", "status"
 def read_manifest(path: str | os.PathLike) -> pd.DataFrame:
     """A manifest CSV with its documented dtypes: ids and names as strings (never NaN), numbers as numbers."""
     numeric = [c for c in shards.MANIFEST_COLUMNS if c not in _TEXT_COLUMNS]
-    return pd.read_csv(path, dtype={c: str for c in _TEXT_COLUMNS}, keep_default_na=False,
-                       na_values={c: [""] for c in numeric})
+    df = pd.read_csv(path, dtype={c: str for c in _TEXT_COLUMNS}, keep_default_na=False,
+                     na_values={c: [""] for c in numeric})
+    for col in shards.MANIFEST_COLUMNS:  # a group added since the corpus was made: empty everywhere
+        if col not in df.columns and col.endswith(("_offset", "_length")):
+            df[col] = 0
+    return df
 
 
 def split_digest(manifest: pd.DataFrame) -> str:
@@ -35,7 +39,70 @@ def split_digest(manifest: pd.DataFrame) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-class Corpus:
+class IntervalSource:
+    """The reading interface a corpus and a released PATS folder share: manifest, rows, words, summary."""
+
+    #: Attributes holding per-process state (open files, caches), emptied when pickled for a worker.
+    _per_process: tuple[str, ...] = ("_files",)
+    _noun = "ingested"
+    _error: type[Exception] = CorpusError
+    path: Path
+    manifest: pd.DataFrame
+
+    def _index_rows(self) -> None:
+        ok = self.manifest[self.manifest["status"] != "rejected"]
+        self._rows = {iid: i for i, iid in zip(ok.index, ok["interval_id"])}
+        self._pid = os.getpid()
+
+    def _same_process(self) -> None:
+        """Drop handles and caches inherited from another process (a forked DataLoader worker must not share them)."""
+        if os.getpid() != self._pid:
+            for name in self._per_process:
+                setattr(self, name, type(getattr(self, name))())
+            self._pid = os.getpid()
+
+    def intervals(self) -> list[str]:
+        """Ids of every usable interval (complete or with a modality missing)."""
+        return list(self._rows)
+
+    def row(self, interval_id: str) -> pd.Series:
+        """The manifest row of a usable interval."""
+        try:
+            return self.manifest.loc[self._rows[interval_id]]
+        except KeyError:
+            raise self._error(f"{self.path}: no {self._noun} interval {interval_id!r}") from None
+
+    def read(self, interval_id: str, key: str, start: int = 0, stop: int | None = None) -> np.ndarray:
+        """Rows [start, stop) of array `key` of one interval, as numpy."""
+        raise NotImplementedError
+
+    def words(self, interval_id: str) -> pd.DataFrame:
+        """The word table of an interval: word, start, end (s from the interval start), start_frame, end_frame."""
+        cols = ("word", "start", "end", "start_frame", "end_frame")
+        return pd.DataFrame({c: self.read(interval_id, f"text/words/{c}") for c in cols})
+
+    def summary(self) -> pd.DataFrame:
+        """Intervals, hours and pose frames per speaker and split, with a modality missing counted apart."""
+        ok = self.manifest[self.manifest["status"] != "rejected"]
+        table = ok.groupby(["speaker", "split"]).agg(
+            intervals=("interval_id", "size"), hours=("duration", lambda d: d.sum() / 3600),
+            frames=("n_frames", "sum"), partial=("status", lambda s: int((s == "partial").sum())))
+        return table.reset_index()
+
+    def close(self) -> None:
+        """Close the open files."""
+        for f in self._files.values():
+            f.close()
+        self._files.clear()
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        for name in self._per_process:
+            state[name] = type(state[name])()
+        return state
+
+
+class Corpus(IntervalSource):
     """An ingested corpus folder: `manifest` (a DataFrame, one row per input row) and `read(interval_id, key)`."""
 
     def __init__(self, path: str | os.PathLike):
@@ -44,11 +111,9 @@ class Corpus:
         if not meta.is_file():
             raise CorpusError(f"{self.path}: not a pats corpus (no {shards.CORPUS_JSON}; run `pats ingest` first)")
         self.info: dict = json.loads(meta.read_text(encoding="utf-8"))
-        self.manifest: pd.DataFrame = read_manifest(self.path / shards.MANIFEST)
-        ok = self.manifest[self.manifest["status"] != "rejected"]
-        self._rows = {iid: i for i, iid in zip(ok.index, ok["interval_id"])}
+        self.manifest = read_manifest(self.path / shards.MANIFEST)
+        self._index_rows()
         self._files: dict[str, h5py.File] = {}
-        self._pid = os.getpid()
 
     @property
     def rejects(self) -> pd.DataFrame:
@@ -65,20 +130,8 @@ class Corpus:
         """The feature parameters and settings the corpus was made with."""
         return self.info["params"]
 
-    def intervals(self) -> list[str]:
-        """Ids of every interval that was ingested (complete or with a modality missing)."""
-        return list(self._rows)
-
-    def row(self, interval_id: str) -> pd.Series:
-        """The manifest row of an ingested interval."""
-        try:
-            return self.manifest.loc[self._rows[interval_id]]
-        except KeyError:
-            raise CorpusError(f"{self.path}: no ingested interval {interval_id!r}") from None
-
     def _file(self, name: str) -> h5py.File:
-        if os.getpid() != self._pid:  # a forked DataLoader worker must not share HDF5 handles
-            self._files, self._pid = {}, os.getpid()
+        self._same_process()
         if name not in self._files:
             self._files[name] = h5py.File(self.path / shards.SHARDS_DIR / name, "r")
         return self._files[name]
@@ -101,27 +154,3 @@ class Corpus:
         if h5py.check_string_dtype(ds.dtype):
             return np.array(ds.asstr()[window], dtype=str)
         return ds[window]
-
-    def words(self, interval_id: str) -> pd.DataFrame:
-        """The word table of an interval: word, start, end (s from the interval start), start_frame, end_frame."""
-        cols = ("word", "start", "end", "start_frame", "end_frame")
-        return pd.DataFrame({c: self.read(interval_id, f"text/words/{c}") for c in cols})
-
-    def summary(self) -> pd.DataFrame:
-        """Intervals, hours and pose frames per speaker and split, with a modality missing counted apart."""
-        ok = self.manifest[self.manifest["status"] != "rejected"]
-        table = ok.groupby(["speaker", "split"]).agg(
-            intervals=("interval_id", "size"), hours=("duration", lambda d: d.sum() / 3600),
-            frames=("n_frames", "sum"), partial=("status", lambda s: int((s == "partial").sum())))
-        return table.reset_index()
-
-    def close(self) -> None:
-        """Close the open shard files."""
-        for f in self._files.values():
-            f.close()
-        self._files = {}
-
-    def __getstate__(self) -> dict:
-        state = dict(self.__dict__)
-        state["_files"] = {}
-        return state

@@ -194,6 +194,7 @@ def extract(task: Task, raw: Path, settings: Settings) -> Extracted:
         "row": task.row, "interval_id": task.interval_id, "speaker": task.speaker, "video": task.video,
         "dataset": task.dataset, "split": task.dataset, "start": task.start, "end": task.end,
         "duration": task.duration, "fps_source": task.fps, "n_frames": n, "audio_sr": 0, "sources": sources,
+        "table_row": task.table_row,
     }
     arrays: dict[str, np.ndarray] = {}
     pose_arrays = _pose(task, raw, settings, reject, sources)

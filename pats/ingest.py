@@ -44,6 +44,15 @@ class Summary:
     seconds: float = 0.0
     rejects: list[Reject] = field(default_factory=list)
 
+    def count(self, manifest: pd.DataFrame, rejects: list[Reject], t0: float) -> None:
+        """Fill the counts from the finished manifest, and the time since t0 (perf_counter)."""
+        counts = manifest["status"].value_counts()
+        self.ok, self.partial, self.rejected = (int(counts.get(k, 0)) for k in ("ok", "partial", "rejected"))
+        self.frames = int(manifest["n_frames"].fillna(0).sum())
+        self.audio_seconds = float(manifest.loc[manifest["log_mel_400_length"] > 0, "duration"].sum())
+        self.rejects = rejects
+        self.seconds = time.perf_counter() - t0
+
     def lines(self) -> list[str]:
         """The closing summary, for people."""
         return [
@@ -54,6 +63,33 @@ class Summary:
             f"shards: {self.shards_written} written, {self.shards_reused} already complete (resumed)",
             f"time: {self.seconds:.1f} s",
         ]
+
+
+def write_corpus_files(out: Path, rows: list[dict], rejects: list[Reject], vocab: Vocabulary,
+                       info: dict) -> pd.DataFrame:
+    """manifest.csv, rejects.csv, vocab.txt and corpus.json of a finished run, from its shard records.
+
+    An earlier `pats split` assignment (and its provenance) is kept for the intervals still present.
+    """
+    manifest = shards.manifest_frame(rows)
+    previous = out / shards.MANIFEST
+    kept_split = previous.is_file()
+    if kept_split:
+        old = read_manifest(previous)
+        kept = dict(zip(old["interval_id"] + "\x00" + old["dataset"], old["split"]))
+        keys = manifest["interval_id"].fillna("") + "\x00" + manifest["dataset"].fillna("")
+        manifest["split"] = [kept.get(k, s) for k, s in zip(keys, manifest["split"])]
+    vocab.save(out / shards.VOCAB)
+    shards.write_csv_atomic(rejects_table(rejects), out / shards.REJECTS)
+    shards.write_csv_atomic(manifest, out / shards.MANIFEST)
+    info = {"format": "pats-corpus", "schema_version": shards.SCHEMA_VERSION, "pats_version": __version__,
+            "vocab_digest": vocab.digest(), "intervals": int((manifest["status"] != "rejected").sum()), **info}
+    if kept_split and (out / shards.CORPUS_JSON).is_file():
+        earlier = json.loads((out / shards.CORPUS_JSON).read_text(encoding="utf-8")).get("split")
+        if earlier:
+            info["split"] = dict(earlier, digest=split_digest(manifest))
+    shards.write_text_atomic(json.dumps(info, indent=2, sort_keys=True) + "\n", out / shards.CORPUS_JSON)
+    return manifest
 
 
 def feature_params(settings: Settings) -> dict:
@@ -208,34 +244,9 @@ def ingest(raw: str | os.PathLike, out: str | os.PathLike, jobs: int | None = No
                      "video": video_key(rec["video_fn"].strip()), "dataset": rec.get("dataset", "").strip(),
                      "split": rec.get("dataset", "").strip(), "status": "rejected", "missing": "pose;audio;text",
                      "shard": ""})
-    manifest = shards.manifest_frame(rows)
-    previous = out / shards.MANIFEST
-    kept_split = previous.is_file()
-    if kept_split:  # keep an earlier `pats split` assignment of the intervals still here
-        old = read_manifest(previous)
-        kept = dict(zip(old["interval_id"] + "\x00" + old["dataset"], old["split"]))
-        keys = manifest["interval_id"].fillna("") + "\x00" + manifest["dataset"].fillna("")
-        manifest["split"] = [kept.get(k, s) for k, s in zip(keys, manifest["split"])]
     all_rejects = sorted(row_rejects + [Reject(**d) for rec in rows for d in rec.get("rejects", [])],
                          key=lambda r: (r.row, r.modality, r.file))
-    vocab.save(out / shards.VOCAB)
-    shards.write_csv_atomic(rejects_table(all_rejects), out / shards.REJECTS)
-    shards.write_csv_atomic(manifest, out / shards.MANIFEST)
-    info = {
-        "format": "pats-corpus", "schema_version": shards.SCHEMA_VERSION, "pats_version": __version__,
-        "source_table": corpus.table_path.name, "params": params, "vocab_digest": vocab.digest(),
-        "shards": [name for name, _ in plan], "intervals": int((manifest["status"] != "rejected").sum()),
-    }
-    if kept_split and (out / shards.CORPUS_JSON).is_file():  # keep the provenance of the kept split
-        earlier = json.loads((out / shards.CORPUS_JSON).read_text(encoding="utf-8")).get("split")
-        if earlier:
-            info["split"] = dict(earlier, digest=split_digest(manifest))
-    shards.write_text_atomic(json.dumps(info, indent=2, sort_keys=True) + "\n", out / shards.CORPUS_JSON)
-
-    counts = manifest["status"].value_counts()
-    summary.ok, summary.partial, summary.rejected = (int(counts.get(k, 0)) for k in ("ok", "partial", "rejected"))
-    summary.frames = int(manifest["n_frames"].fillna(0).sum())
-    summary.audio_seconds = float(manifest.loc[manifest["log_mel_400_length"] > 0, "duration"].sum())
-    summary.rejects = all_rejects
-    summary.seconds = time.perf_counter() - t0
+    manifest = write_corpus_files(out, rows, all_rejects, vocab, {
+        "source_table": corpus.table_path.name, "params": params, "shards": [name for name, _ in plan]})
+    summary.count(manifest, all_rejects, t0)
     return summary

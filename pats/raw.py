@@ -93,6 +93,7 @@ class Task:
     keypoints: str
     audio: Source | None
     transcript: Source | None
+    table_row: dict  # the interval table's own fields (start_time, end_time, delta_time, video_fn, video_link)
 
     @property
     def duration(self) -> float:
@@ -200,6 +201,7 @@ class RawCorpus:
                 str(self.root / kp_rel),
                 self._source(iid, key, start, vrec.get("audio"), AUDIO_DIR, audio),
                 self._source(iid, key, start, vrec.get("transcript"), TRANSCRIPTS_DIR, transcripts),
+                {c: rec.get(c, "") for c in COLUMNS if c not in ("interval_id", "speaker", "dataset")},
             ))
         return tasks, rejects
 

@@ -20,6 +20,12 @@ CODES: dict[str, str] = {
     "audio_undecodable": "the audio file cannot be decoded or does not cover the interval",
     "transcript_unreadable": "the transcript file cannot be read",
     "words_out_of_range": "the transcript's words lie outside the interval",
+    # Reading the released PATS layout (pats.release):
+    "release_listed_missing": "the interval is listed in the release's missing_intervals.h5",
+    "release_file_missing": "no processed/<speaker>/<interval_id>.h5 for a row of the release's interval tables",
+    "release_unreadable": "a release file that cannot be read (not HDF5, damaged, or a refused text/meta pickle)",
+    "release_key_missing": "a released interval file lacks a key of a modality",
+    "release_bad_array": "a released array has the wrong shape or values (e.g. text rows != pose frames)",
 }
 
 #: What a rejection did: the table row was skipped, the whole interval, one modality, or one frame.
