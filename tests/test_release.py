@@ -9,6 +9,7 @@ import pandas as pd
 import pytest
 
 from pats import Corpus, shards
+from pats.corpus import CorpusError
 from pats.release import (
     META, RELEASE_COLUMNS, Release, ReleaseError, UnsafePickleError, import_release, pickle_words, read_meta,
     read_missing, timestamp, unpickle_words, write_release,
@@ -125,7 +126,7 @@ def test_word_pickles_that_are_not_columns_of_str_are_refused():
         unpickle_words(good.replace(b"K\x02K\x01\x86", b"K\x07K\x01\x86"), "f.h5")
     with pytest.raises(UnsafePickleError, match="dtype"):
         unpickle_words(pickle.dumps(np.array([[1.5]])), "f.h5")
-    with pytest.raises(ReleaseError, match="cannot be unpickled"):
+    with pytest.raises(CorpusError, match="cannot be unpickled"):
         unpickle_words(good[:-7], "f.h5")
 
 
