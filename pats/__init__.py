@@ -3,4 +3,12 @@ __version__ = "0.1.0"
 
 from .corpus import Corpus  # noqa: E402
 
-__all__ = ["Corpus", "__version__"]
+__all__ = ["Corpus", "PATSDataset", "__version__"]
+
+
+def __getattr__(name: str):
+    # The Dataset needs torch: import it on first use, so `import pats` stays light for ingest and the CLI.
+    if name == "PATSDataset":
+        from .dataset import PATSDataset
+        return PATSDataset
+    raise AttributeError(f"module 'pats' has no attribute {name!r}")
