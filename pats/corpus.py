@@ -32,6 +32,42 @@ def read_manifest(path: str | os.PathLike) -> pd.DataFrame:
     return df
 
 
+class _ChunkReader:
+    """Rows of an uncompressed chunked dataset, read with os.preadv at the chunks' file offsets.
+
+    h5py costs tens of microseconds a slice in Python and HDF5 bookkeeping; a 64-frame window is one or
+    two chunks, so reading their bytes straight into a numpy array is several times faster.
+    """
+
+    def __init__(self, ds: h5py.Dataset, fd: int):
+        self.fd, self.rows, self.dtype = fd, ds.chunks[0], ds.dtype
+        self.row_shape = ds.shape[1:]
+        self.chunk_bytes = self.rows * ds.dtype.itemsize * int(np.prod(self.row_shape, dtype=np.int64))
+        self.offsets = np.full(-(-ds.shape[0] // self.rows), -1, dtype=np.int64)
+        for i in range(ds.id.get_num_chunks()):
+            info = ds.id.get_chunk_info(i)
+            self.offsets[info.chunk_offset[0] // self.rows] = info.byte_offset
+        if (self.offsets < 0).any():
+            raise ValueError("unallocated chunks")
+
+    @staticmethod
+    def usable(ds: h5py.Dataset) -> bool:
+        """Whether the raw chunk bytes are the values: chunked, no filters, a plain numeric dtype."""
+        return (ds.chunks is not None and not ds._filters and ds.dtype.kind in "fiub"
+                and ds.chunks[1:] == ds.shape[1:])
+
+    def read(self, a: int, b: int) -> np.ndarray:
+        """Rows [a, b) as a new array."""
+        if b <= a:
+            return np.empty((0,) + self.row_shape, self.dtype)
+        c0, c1 = a // self.rows, (b - 1) // self.rows
+        buf = np.empty((c1 - c0 + 1) * self.rows * int(np.prod(self.row_shape, dtype=np.int64)), self.dtype)
+        view = memoryview(buf.view(np.uint8))
+        for i, c in enumerate(range(c0, c1 + 1)):
+            os.preadv(self.fd, [view[i * self.chunk_bytes : (i + 1) * self.chunk_bytes]], int(self.offsets[c]))
+        return buf.reshape((-1,) + self.row_shape)[a - c0 * self.rows : b - c0 * self.rows]
+
+
 def split_digest(manifest: pd.DataFrame) -> str:
     """A hash of the (interval_id, split) pairs of the ingested intervals, for provenance."""
     ok = manifest[manifest["status"] != "rejected"].sort_values("interval_id")
@@ -43,7 +79,7 @@ class IntervalSource:
     """The reading interface a corpus and a released PATS folder share: manifest, rows, words, summary."""
 
     #: Attributes holding per-process state (open files, caches), emptied when pickled for a worker.
-    _per_process: tuple[str, ...] = ("_files",)
+    _per_process: tuple[str, ...] = ("_files", "_readers")
     _noun = "ingested"
     _error: type[Exception] = CorpusError
     path: Path
@@ -91,9 +127,14 @@ class IntervalSource:
 
     def close(self) -> None:
         """Close the open files."""
+        for reader in getattr(self, "_readers", {}).values():
+            if reader is not None:
+                os.close(reader.fd)
         for f in self._files.values():
             f.close()
         self._files.clear()
+        if hasattr(self, "_readers"):
+            self._readers.clear()
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
@@ -114,6 +155,12 @@ class Corpus(IntervalSource):
         self.manifest = read_manifest(self.path / shards.MANIFEST)
         self._index_rows()
         self._files: dict[str, h5py.File] = {}
+        self._readers: dict[tuple[str, str], _ChunkReader | None] = {}
+        ok = self.manifest.loc[list(self._rows.values())]
+        # Where each interval's groups lie, as plain tuples: a pandas row lookup per read costs ~50 us.
+        columns = [ok["shard"].to_numpy(), ok["missing"].to_numpy()] + [
+            ok[f"{g}_{k}"].to_numpy(np.int64) for g in shards.GROUPS for k in ("offset", "length")]
+        self._spans = {iid: tuple(col[i] for col in columns) for i, iid in enumerate(ok["interval_id"])}
 
     @property
     def rejects(self) -> pd.DataFrame:
@@ -136,21 +183,42 @@ class Corpus(IntervalSource):
             self._files[name] = h5py.File(self.path / shards.SHARDS_DIR / name, "r")
         return self._files[name]
 
+    def _reader(self, shard: str, key: str) -> _ChunkReader | None:
+        if (shard, key) not in self._readers:
+            ds = self._file(shard)[key]
+            reader = None
+            if _ChunkReader.usable(ds):
+                try:
+                    reader = _ChunkReader(ds, os.open(self.path / shards.SHARDS_DIR / shard, os.O_RDONLY))
+                except (ValueError, OSError):
+                    reader = None
+            self._readers[(shard, key)] = reader
+        return self._readers[(shard, key)]
+
     def read(self, interval_id: str, key: str, start: int = 0, stop: int | None = None) -> np.ndarray:
         """Rows [start, stop) of array `key` (e.g. "pose/normalize") of one interval, as numpy."""
         if key not in shards.KEYS:
             raise CorpusError(f"unknown key {key!r}; keys are {', '.join(shards.KEYS)}")
-        row = self.row(interval_id)
+        try:
+            span = self._spans[interval_id]
+        except KeyError:
+            raise CorpusError(f"{self.path}: no ingested interval {interval_id!r}") from None
         group = shards.KEYS[key][0]
-        offset, length = int(row[f"{group}_offset"]), int(row[f"{group}_length"])
-        if length == 0 and shards.MODALITY[group] in str(row["missing"]).split(";"):
+        g = 2 + 2 * shards.GROUPS.index(group)
+        offset, length = int(span[g]), int(span[g + 1])
+        if length == 0 and shards.MODALITY[group] in str(span[1]).split(";"):
             raise CorpusError(f"interval {interval_id!r} has no {shards.MODALITY[group]} (see rejects.csv)")
         if length == 0 and group in shards.OPTIONAL_GROUPS:
             raise CorpusError(f"{self.path}: interval {interval_id!r} has no {key} (ingest does not compute it; "
                               "a corpus imported from the PATS release has it)")
         stop = length if stop is None else min(stop, length)
-        ds = self._file(row["shard"])[key]
-        window = slice(offset + start, offset + max(start, stop))
+        start = min(max(start, 0), stop)
+        self._same_process()
+        reader = self._reader(span[0], key)
+        if reader is not None:
+            return reader.read(offset + start, offset + stop)
+        ds = self._file(span[0])[key]
+        window = slice(offset + start, offset + stop)
         if h5py.check_string_dtype(ds.dtype):
             return np.array(ds.asstr()[window], dtype=str)
         return ds[window]
