@@ -42,7 +42,7 @@ class _ChunkReader:
     def __init__(self, ds: h5py.Dataset, fd: int):
         self.fd, self.rows, self.dtype = fd, ds.chunks[0], ds.dtype
         self.row_shape = ds.shape[1:]
-        self.chunk_bytes = self.rows * ds.dtype.itemsize * int(np.prod(self.row_shape, dtype=np.int64))
+        self.row_bytes = ds.dtype.itemsize * int(np.prod(self.row_shape, dtype=np.int64))
         self.offsets = np.full(-(-ds.shape[0] // self.rows), -1, dtype=np.int64)
         for i in range(ds.id.get_num_chunks()):
             info = ds.id.get_chunk_info(i)
@@ -57,15 +57,17 @@ class _ChunkReader:
                 and ds.chunks[1:] == ds.shape[1:])
 
     def read(self, a: int, b: int) -> np.ndarray:
-        """Rows [a, b) as a new array."""
-        if b <= a:
-            return np.empty((0,) + self.row_shape, self.dtype)
-        c0, c1 = a // self.rows, (b - 1) // self.rows
-        buf = np.empty((c1 - c0 + 1) * self.rows * int(np.prod(self.row_shape, dtype=np.int64)), self.dtype)
-        view = memoryview(buf.view(np.uint8))
-        for i, c in enumerate(range(c0, c1 + 1)):
-            os.preadv(self.fd, [view[i * self.chunk_bytes : (i + 1) * self.chunk_bytes]], int(self.offsets[c]))
-        return buf.reshape((-1,) + self.row_shape)[a - c0 * self.rows : b - c0 * self.rows]
+        """Rows [a, b) as a new array: the exact bytes of each chunk the rows touch (chunks hold whole rows)."""
+        out = np.empty((max(b - a, 0),) + self.row_shape, self.dtype)
+        view = memoryview(out.reshape(-1).view(np.uint8))
+        pos, r = 0, a
+        while r < b:
+            c = r // self.rows
+            end = min(b, (c + 1) * self.rows)
+            n = (end - r) * self.row_bytes
+            os.preadv(self.fd, [view[pos : pos + n]], int(self.offsets[c]) + (r - c * self.rows) * self.row_bytes)
+            pos, r = pos + n, end
+        return out
 
 
 def split_digest(manifest: pd.DataFrame) -> str:

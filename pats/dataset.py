@@ -66,6 +66,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 from pathlib import Path
 
@@ -331,9 +332,16 @@ class _Selection:
         return 100.0 if key == "audio/log_mel_400" else float(self.sr[u]) / 512.0
 
     def first_at(self, u: int, key: str, t: float) -> int:
-        """Index of the first audio frame whose centre is at or after t (s from the interval start)."""
-        n = int(self.length[key][u])
-        return int(np.searchsorted(self.audio_times(u, key, n), t - _T_EPS, side="left"))
+        """Index of the first audio frame whose centre is at or after t (s from the interval start).
+
+        The closed form of searching `audio_times` (centres (160 i + 256) / 16000 and 512 i / sr), which
+        would cost a pass over the interval's frames for every window.
+        """
+        if key == "audio/log_mel_400":
+            i = math.ceil(((t - _T_EPS) * 16000.0 - 256.0) / 160.0 - 1e-9)
+        else:
+            i = math.ceil((t - _T_EPS) * float(self.sr[u]) / 512.0 - 1e-9)
+        return min(max(i, 0), int(self.length[key][u]))
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
@@ -550,7 +558,7 @@ class PATSDataset(Dataset):
         item = {}
         for key in self.modalities:
             x = self._read(u, k, key)
-            if key.startswith("pose/"):
+            if key.startswith("pose/") and len(self._keep) < x.shape[1]:
                 x = x[:, self._keep]
             if key in INT_KEYS:
                 item[key] = torch.from_numpy(np.asarray(x, np.int64))

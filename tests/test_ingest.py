@@ -150,3 +150,25 @@ def test_corpus_reader_windows_and_keys(corpus):
     with pytest.raises(CorpusError, match="unknown key"):
         c.read("good", "pose/nothing")
     assert set(c.intervals()) == {"good", "good2", "v2a", "mute", "broken", "late"}
+
+
+def test_chunk_reads_equal_hdf5_slices_across_chunk_boundaries(corpus):
+    import h5py
+    out, _ = corpus
+    c = Corpus(out)
+    rng = np.random.default_rng(0)
+    for iid in c.intervals():
+        row = c.row(iid)
+        with h5py.File(out / "shards" / row.shard, "r") as f:
+            for key, group in (("pose/data", "pose"), ("audio/log_mel_400", "log_mel_400"),
+                               ("audio/log_mel_512", "log_mel_512"), ("audio/silence", "silence"),
+                               ("text/tokens", "tokens")):
+                n = int(row[f"{group}_length"])
+                if n == 0:
+                    continue
+                whole = f[key][row[f"{group}_offset"] : row[f"{group}_offset"] + n]
+                assert np.array_equal(c.read(iid, key), whole)
+                for a in rng.integers(0, n, 5):
+                    b = int(a + rng.integers(0, 300))
+                    assert np.array_equal(c.read(iid, key, int(a), b), whole[a:b]), (iid, key, a, b)
+    assert c._readers and all(r is not None for r in c._readers.values())  # the fast path was taken
