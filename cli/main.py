@@ -41,12 +41,15 @@ def _run(label: str, fn, errors: tuple[type[Exception], ...], **kwargs):
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="pats")
 def main() -> None:
-    """Co-speech gesture research on PATS: ingest OpenPose, audio and transcripts, split, load, benchmark.
+    """Co-speech gesture research on PATS: ingest OpenPose, audio and transcripts; split; import and export
+    the released layout. Load windows in Python with `from pats import PATSDataset`.
 
     \b
     Example, end to end on a generated corpus:
       pats synth raw/ --speakers 4 --minutes 10
       pats ingest raw/ corpus/
+      pats split corpus/ --by ratio --seed 0
+      pats info corpus/
     """
 
 
