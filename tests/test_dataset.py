@@ -13,11 +13,13 @@ import torch
 from torch.utils.data import DataLoader
 
 import pats.dataset as pds
+import pats.stats as pstats
 from pats import Corpus
 from pats import skeleton as sk
 from pats import transforms as tf
 from pats.audio import frame_times_400
-from pats.dataset import PATSDataset, available_speakers, compute_stats
+from pats.dataset import PATSDataset, available_speakers
+from pats.stats import compute_stats
 from pats.ingest import ingest
 from pats.samplers import BalancedBatchSampler, DistributedWindowSampler
 from pats.speakers import PATS_SPEAKERS, speaker_id
@@ -390,14 +392,14 @@ def test_stats_are_cached_reused_and_invalidated_by_a_new_split(synth, monkeypat
     out = synth[1]
     speakers = ["ytch_prof"]
     first = compute_stats(out, speakers, MODS)
-    path = pds.stats_path(out, speakers, MODS)
+    path = pstats.stats_path(out, speakers, MODS)
     assert path.parent == out / "stats" and path.is_file()
     with h5py.File(path, "r") as f:
         assert f["pose/normalize/mean"].shape == (1, 1, 104) and f["audio/log_mel_400/var"].shape == (1, 1, 64)
     mtime = path.stat().st_mtime_ns
     calls = []
-    real = pds._compute
-    monkeypatch.setattr(pds, "_compute", lambda *a: calls.append(1) or real(*a))
+    real = pstats._compute
+    monkeypatch.setattr(pstats, "_compute", lambda *a: calls.append(1) or real(*a))
     again = compute_stats(out, speakers, MODS)
     assert calls == [] and path.stat().st_mtime_ns == mtime
     for key in first:
@@ -408,14 +410,14 @@ def test_stats_are_cached_reused_and_invalidated_by_a_new_split(synth, monkeypat
     m.loc[row, "split"] = "dev"
     moved = compute_stats(c, speakers, MODS)
     assert calls == [1]
-    assert pds.stats_path(c, speakers, MODS) != path
+    assert pstats.stats_path(c, speakers, MODS) != path
     assert not np.allclose(moved["pose/normalize"][0], first["pose/normalize"][0])
-    assert pds.read_stats(path)["pose/normalize"][0].shape == (1, 1, 104)
+    assert pstats.read_stats(path)["pose/normalize"][0].shape == (1, 1, 104)
     assert compute_stats(ArraySource([_interval("q", "s", 70)]), ["s"], MODS)  # no cache folder: computed
 
 
 def test_muvar_files_read_with_the_same_layout(shared_data):
-    stats = pds.read_stats(shared_data / "pats/muvar/oliver.h5")
+    stats = pstats.read_stats(shared_data / "pats/muvar/oliver.h5")
     assert stats["pose/normalize"][0].shape == (1, 1, 104) and stats["audio/log_mel_400"][1].shape == (1, 1, 64)
 
 
