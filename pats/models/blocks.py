@@ -1,0 +1,172 @@
+"""Shared building blocks for the gesture models (reference mixstage-models.md section 3).
+
+All blocks take explicit channel widths so that a preset can scale every width together.
+Tensors are channel-first inside the blocks: pose (B, C, T), audio spectrogram (B, 1, T_a, F).
+"""
+from __future__ import annotations
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+
+class ConvNormAct(nn.Module):
+    """Conv -> norm -> activation (ref 3.1). ``downsample`` selects k4 s2; padding int((k - s) / 2)."""
+
+    def __init__(self, cin, cout, dim=1, kernel=3, stride=1, padding=None, groups=1, downsample=False,
+                 norm="bn", act="lrelu"):
+        super().__init__()
+        if downsample:
+            kernel, stride = 4, 2
+        if padding is None:
+            if isinstance(kernel, tuple):
+                padding = tuple(int((k - stride) / 2) for k in kernel)
+            else:
+                padding = int((kernel - stride) / 2)
+        conv = nn.Conv1d if dim == 1 else nn.Conv2d
+        self.conv = conv(cin, cout, kernel, stride, padding, groups=groups)
+        if norm == "bn":
+            self.norm = (nn.BatchNorm1d if dim == 1 else nn.BatchNorm2d)(cout)
+        elif norm == "in":
+            self.norm = (nn.InstanceNorm1d if dim == 1 else nn.InstanceNorm2d)(cout, affine=True)
+        else:
+            self.norm = nn.Identity()
+        self.act = {"lrelu": nn.LeakyReLU(0.2), "relu": nn.ReLU(), None: nn.Identity()}[act]
+
+    def forward(self, x):
+        return self.act(self.norm(self.conv(x)))
+
+
+class AudioEncoder(nn.Module):
+    """E_a^c (ref 3.2): 2-D conv stack on (B, T_a, n_mels), output (B, C_out, T_pose).
+
+    Layer 8 uses the (3, F/8) kernel with padding (1, 0): numerically identical to the code's
+    padding (1, 3) followed by bilinear resize to width 1 (ref 3.2), so no option is needed.
+    Works for any T_a (64 resampled/strided rows, or the 427 rows of the "time" alignment).
+    """
+
+    def __init__(self, widths=(64, 128, 256), out_channels=256, n_mels=64):
+        super().__init__()
+        a, b, c = widths
+        self.net = nn.Sequential(
+            ConvNormAct(1, a, 2), ConvNormAct(a, a, 2, downsample=True),
+            ConvNormAct(a, b, 2), ConvNormAct(b, b, 2, downsample=True),
+            ConvNormAct(b, c, 2), ConvNormAct(c, c, 2, downsample=True),
+            ConvNormAct(c, c, 2),
+            ConvNormAct(c, out_channels, 2, kernel=(3, n_mels // 8), padding=(1, 0)),
+        )
+
+    def forward(self, audio, n_frames):
+        x = self.net(audio.unsqueeze(1))  # (B, C, T_a/8, 1)
+        x = F.interpolate(x, size=(n_frames, 1), mode="bilinear", align_corners=False)
+        return x.squeeze(-1)
+
+
+class PoseEncoder(nn.Module):
+    """E_p^c (ref 3.3): 6 k3 s1 ConvNormAct layers, (B, F, T) -> (B, widths[-1], T)."""
+
+    def __init__(self, in_feats=96, widths=(64, 64, 128, 128, 256, 256)):
+        super().__init__()
+        chans = (in_feats,) + tuple(widths)
+        self.net = nn.Sequential(*[ConvNormAct(i, o) for i, o in zip(chans[:-1], chans[1:])])
+
+    def forward(self, x):
+        return self.net(x)
+
+
+class UNet1D(nn.Module):
+    """1-D U-Net (ref 3.4): 2 pre-convs, ``depth`` k4 s2 downs, nearest-x2 ups with additive skips."""
+
+    def __init__(self, channels=256, depth=5):
+        super().__init__()
+        self.depth = depth
+        self.pre = nn.Sequential(ConvNormAct(channels, channels), ConvNormAct(channels, channels))
+        self.down = nn.ModuleList([ConvNormAct(channels, channels, downsample=True) for _ in range(depth)])
+        self.up = nn.ModuleList([ConvNormAct(channels, channels) for _ in range(depth)])
+
+    def forward(self, x):
+        if x.shape[-1] % (2 ** self.depth):
+            raise ValueError(f"UNet1D: length {x.shape[-1]} is not a multiple of {2 ** self.depth}")
+        x = self.pre(x)
+        skips = [x]
+        for d in self.down:
+            x = d(x)
+            skips.append(x)
+        skips.pop()  # the bottleneck itself is not a skip
+        for u in self.up:
+            x = F.interpolate(x, scale_factor=2, mode="nearest") + skips.pop()
+            x = u(x)
+        return x
+
+
+class PoseStyleEncoder(nn.Module):
+    """E_p^s (ref 3.5): conv stack to N logits (BN + LReLU on the last layer too, as the code), mean over time."""
+
+    def __init__(self, in_feats=96, n_speakers=8, widths=(64, 64, 128, 128, 256, 256)):
+        super().__init__()
+        chans = (in_feats,) + tuple(widths) + (n_speakers,)
+        layers = [ConvNormAct(chans[0], chans[1])]
+        layers += [ConvNormAct(i, o, downsample=True) for i, o in zip(chans[1:-1], chans[2:])]
+        self.net = nn.Sequential(*layers)
+
+    def forward(self, x):
+        return self.net(x).mean(-1)
+
+
+class ClusterClassifier(nn.Module):
+    """H (ref 3.6): 6 k3 ConvNormAct layers and a 1x1 conv to per-frame mixture logits (B, M, T)."""
+
+    def __init__(self, in_channels=266, channels=256, n_clusters=8, n_layers=6):
+        super().__init__()
+        chans = (in_channels,) + (channels,) * n_layers
+        self.net = nn.Sequential(*[ConvNormAct(i, o) for i, o in zip(chans[:-1], chans[1:])],
+                                 nn.Conv1d(channels, n_clusters, 1))
+
+    def forward(self, z):
+        return self.net(z)
+
+
+class SubGenerators(nn.Module):
+    """M sub-generators as grouped convs (ref 3.7): 4 k3 layers of width C and a 1x1 output layer each.
+
+    Input (B, C_in, T); returns (B, M, out_feats, T), one output per sub-generator.
+    """
+
+    def __init__(self, in_channels=266, channels=256, out_feats=96, n_gen=8, n_layers=4):
+        super().__init__()
+        self.m, self.out_feats = n_gen, out_feats
+        chans = (in_channels,) + (channels,) * n_layers
+        self.net = nn.Sequential(*[ConvNormAct(i * n_gen, o * n_gen, groups=n_gen) for i, o in zip(chans[:-1], chans[1:])],
+                                 nn.Conv1d(channels * n_gen, out_feats * n_gen, 1, groups=n_gen))
+
+    def forward(self, z):
+        y = self.net(z.repeat(1, self.m, 1))
+        return y.view(y.shape[0], self.m, self.out_feats, y.shape[-1])
+
+
+class PatchDiscriminator(nn.Module):
+    """D (ref 3.9, ``Speech2Gesture_D``): PatchGAN-1D, (B, F, 64) -> (B, 12) raw scores."""
+
+    def __init__(self, in_feats=96, ndf=64):
+        super().__init__()
+        self.net = nn.Sequential(
+            nn.Conv1d(in_feats, ndf, 4, 2, 1), nn.LeakyReLU(0.2),
+            ConvNormAct(ndf, 2 * ndf, kernel=4, stride=2, padding=1),
+            ConvNormAct(2 * ndf, 4 * ndf, kernel=4, stride=1, padding=1),
+            nn.Conv1d(4 * ndf, 1, 4, 1, 0),
+        )
+
+    def forward(self, x):
+        return self.net(x).squeeze(1)
+
+
+def velocity(y, dim=-1):
+    """Frame differences with a zero first frame (ref 3.9, ``get_velocity``)."""
+    d = torch.diff(y, dim=dim)
+    shape = list(y.shape)
+    shape[dim] = 1
+    return torch.cat([y.new_zeros(shape), d], dim=dim)
+
+
+def scaled(widths, scale):
+    return tuple(max(1, int(round(w * scale))) for w in widths)

@@ -1,0 +1,137 @@
+"""Every paper-vs-official-code choice the models make, in one place (reference mixstage-models.md section 11).
+
+Each entry names the model setting that selects it, the paper's and the official code's behaviour and the
+default. The default follows the paper; where the paper is silent it follows the official code
+(``chahuja/mix-stage`` @ 08af585). ``build(name, official=True)`` switches every setting to the code's value.
+"""
+
+CHOICES = {
+    "mixture": {
+        "models": ["mixstage", "stage", "cmixgan"],
+        "paper": "onehot",  # ref 11.1 / paper 4.1: phi one-hot from k-means in training, only G_m updated
+        "code": "soft",     # phi = softmax(H(Z)) in training too; L_rec also trains H
+        "default": "onehot",
+        "note": "Inference always uses phi = softmax(H(Z)). L_mix trains H in both modes.",
+    },
+    "joint": {
+        "models": ["mixstage", "stage", "cmixgan"],
+        "paper": "loss",        # Eq. 4: an extra L1 term on G(Z_p->p) every G step, weight 1
+        "code": "curriculum",   # ref 4.2: p(pose path) falls 1 -> 0 over `curriculum_steps` G steps
+        "default": "loss",
+        "note": "curriculum_steps (default 1000) sets the curriculum length.",
+    },
+    "gan": {
+        "models": ["mixstage", "stage", "cmixgan", "s2g"],
+        "paper": "log",   # Eq. 7 log-likelihood GAN (BCE on logits; non-saturating G loss)
+        "code": "l1",     # ref 4.4: L1 distance of raw D scores to 1/0 targets
+        "default": "log",
+        "note": "s2g: paper says S2G was replicated -> its TF original uses 'lsgan'; the mix-stage port uses 'l1'.",
+        "s2g_default": "lsgan",
+    },
+    "gan_lambda": {
+        "models": ["mixstage", "stage", "cmixgan", "s2g"],
+        "paper": "constant",  # lambda_gan = lambda_D = 1
+        "code": "ramp",       # ref 4.4: +0.1 every 301 iterations from 1 to 2
+        "default": "constant",
+    },
+    "d_input": {
+        "models": ["mixstage", "stage", "cmixgan"],
+        "paper": "pose",      # ref 11.4: D classifies poses
+        "code": "velocity",   # D sees frame differences (as in S2G)
+        "default": "pose",
+        "note": "s2g always uses velocity (both the TF original and the port).",
+    },
+    "d_schedule": {
+        "models": ["mixstage", "stage", "cmixgan", "s2g"],
+        "paper": None,        # not stated
+        "code": "coin",       # ref 5: each iteration is a D step with p = 0.5, else a G step
+        "default": "coin",
+        "note": "'alternate' (a D step then a G step per train_step) is S2G-TF's and MUNIT's schedule; s2g defaults to it.",
+        "s2g_default": "alternate",
+    },
+    "style_train": {
+        "models": ["mixstage", "stage"],
+        "paper": "predicted",  # Z = [E(X), argmax E_p^s(Y) (x) S]: paper and code agree
+        "code": "predicted",
+        "default": "predicted",
+        "note": "'true' uses S[ID] in training (not in either source).",
+    },
+    "lambda_id": {
+        "models": ["mixstage", "stage"],
+        "paper": 0.1,   # lambda_id * E over {Y, Y_hat}; the weight value comes from the code
+        "code": 0.1,    # 0.1 * CE_in + 0.1 * CE_out
+        "default": 0.1,
+        "note": "Both terms weighted lambda_id (the code's sum, not the paper's expectation).",
+    },
+    "d_step_generator_mode": {
+        "models": ["mixstage", "stage", "cmixgan", "s2g"],
+        "paper": None,
+        "code": "eval",  # G runs in eval() under no_grad in the D step (BN running stats)
+        "default": "eval",
+    },
+    "precision": {
+        "models": "all",
+        "paper": None,
+        "code": "float64",
+        "default": "float32",
+        "note": "Deliberate deviation: the toolkit runs float32 (about 2x faster on CPU).",
+    },
+    "unused_modules": {
+        "models": ["mixstage", "stage"],
+        "paper": None,
+        "code": "instantiated",  # text encoder, style_dec, smoothen, ...: 4.81 M unused parameters
+        "default": "omitted",
+        "note": "Parameter counts quoted/tested are the inference path (ref 3.10).",
+    },
+    "audio_layer8_padding": {
+        "models": ["mixstage", "stage", "cmixgan", "s2g"],
+        "paper": None,
+        "code": "(1,3) + bilinear resize to width 1",
+        "default": "(1,0)",
+        "note": "Numerically identical (ref 3.2); saves the unused columns' compute.",
+    },
+    "classifier_final_activation": {
+        "models": ["classifier"],
+        "paper": None,
+        "code": True,   # logits pass through BN + ReLU (non-negative)
+        "default": True,
+    },
+    "munit_adaptation": {
+        "models": ["munit"],
+        "paper": "1-D convs, MUNIT's losses retained (no details)",
+        "code": None,   # not released
+        "default": "ours (pats/models/munit.py docstring)",
+        "note": "Paired L1 audio->pose term (weight 10) added: an assumption, MUNIT is unpaired. Not comparable "
+                "to the paper's MUNIT columns (ref 8.4).",
+    },
+    "cmixgan_M": {
+        "models": ["cmixgan"],
+        "paper": None,  # not stated
+        "code": None,   # not released
+        "default": 8,
+        "note": "Assumed equal to Mix-StAGE's M (ref 8.2).",
+    },
+}
+
+
+def official(model: str) -> dict:
+    """The settings that reproduce the official code for ``model``."""
+    out = {}
+    for key, c in CHOICES.items():
+        ms = c["models"]
+        if (ms == "all" or model in ms) and key in SETTINGS:
+            out[key] = c["code"]
+    return out
+
+
+def defaults(model: str) -> dict:
+    out = {}
+    for key, c in CHOICES.items():
+        ms = c["models"]
+        if (ms == "all" or model in ms) and key in SETTINGS:
+            out[key] = c.get(f"{model}_default", c["default"])
+    return out
+
+
+# the CHOICES keys that are model settings
+SETTINGS = ("mixture", "joint", "gan", "gan_lambda", "d_input", "d_schedule", "style_train", "lambda_id")
