@@ -214,7 +214,7 @@ def split(corpus: str, by: str, ratios: str, seed: int, list_file: str | None, s
     Example:
       pats split corpus/ --by ratio --ratios 0.7,0.1 --seed 0
     """
-    from pats.splits import SplitError, split as run
+    from pats.splits import SplitError, missing_splits, split as run
 
     try:
         shares = [float(x) for x in ratios.split(",")]
@@ -226,7 +226,6 @@ def split(corpus: str, by: str, ratios: str, seed: int, list_file: str | None, s
     except SplitError as exc:
         raise click.ClickException(str(exc)) from None
     click.echo(_split_table(result))
-    from pats.splits import missing_splits
     gaps = missing_splits(result.manifest, sorted(set(result.manifest.speaker[result.manifest.status != "rejected"])))
     if gaps:
         click.echo("note: no data for " + "; ".join(gaps))
