@@ -1,0 +1,217 @@
+"""Metrics against numbers worked out by hand on tiny arrays, including each compat="mixstage" difference."""
+import math
+
+import numpy as np
+import pytest
+
+from pats import metrics as m
+from pats import skeleton as sk
+from pats.models.priors import Priors, features
+
+J = sk.N_JOINTS
+
+
+def _frame(**joints):
+    """One (104,) frame with the given joints at (x, y), everything else at 0: _frame(j1=(1, 0))."""
+    f = np.zeros(sk.N_FEATURES)
+    for name, (x, y) in joints.items():
+        j = int(name[1:])
+        f[j], f[J + j] = x, y
+    return f
+
+
+# ------------------------------------------------------------------------------------------------ PCK
+
+def test_pck_point_at_threshold_counts_only_under_clean_le():
+    gt = _frame(j1=(0, 0), j2=(10, 0))[None, None]  # box over joints 1-2 (and over all 52): size 10
+    pred = _frame(j1=(1, 0), j2=(10, 0))[None, None]  # joint 1 exactly at 0.1 * 10 = 1 px
+    clean = m.pck(pred, gt, joints=(1, 2))
+    assert clean == pytest.approx({"pck_0.1": 1.0, "pck_0.2": 1.0, "pck": 1.0})
+    strict = m.pck(pred, gt, joints=(1, 2), compat="mixstage")
+    assert strict == pytest.approx({"pck_0.1": 0.5, "pck_0.2": 1.0, "pck": 0.75})
+
+
+def test_pck_mixstage_box_spans_all_52_joints_and_is_root_relative():
+    # The GT nose at y = -40 widens the all-joint box to 40 px; the chosen joints 1-2 span 10 px.
+    gt = _frame(j0=(300, 200), j1=(0, 0), j2=(10, 0), j7=(0, -40))[None, None]
+    pred = _frame(j0=(500, 100), j1=(0, 0), j2=(10, 3))[None, None]  # joint 2 is 3 px off; neck ignored
+    assert m.pck(pred, gt, joints=(1, 2)) == pytest.approx({"pck_0.1": 0.5, "pck_0.2": 0.5, "pck": 0.5})
+    assert m.pck(pred, gt, joints=(1, 2), compat="mixstage") == pytest.approx(
+        {"pck_0.1": 1.0, "pck_0.2": 1.0, "pck": 1.0})  # thresholds 4 and 8 px
+
+
+def test_pck_default_joints_are_the_48_kept_ones():
+    gt = np.stack([_frame(j1=(5, 5), j2=(20, 0), j7=(0, -30))] * 3)[None]
+    pred = gt.copy()
+    pred[..., 7] += 50  # the nose is wrong, but it is not evaluated
+    assert m.pck(pred, gt)["pck"] == 1.0
+    pred[..., 1] += 50  # joint 1 is: 1 of 48 joints wrong
+    assert m.pck(pred, gt)["pck_0.2"] == pytest.approx(47 / 48)
+
+
+def test_pck_running_average_differs_from_pooled_on_unequal_batches():
+    gt = np.tile(_frame(j1=(0, 0), j2=(10, 0)), (4, 1, 1))  # 4 windows of 1 frame, box size 10
+    pred = gt.copy()
+    pred[0, 0, 1] = 0.5  # window 0: joint 1 hits at 0.1 and 0.2
+    pred[1:, 0, 1] = 1.5  # windows 1-3: joint 1 misses at 0.1 (thr 1), hits at 0.2
+    pooled = {"pck_0.1": 5 / 8, "pck_0.2": 1.0, "pck": 0.8125}
+    assert m.pck(pred, gt, joints=(1, 2)) == pytest.approx(pooled)
+    assert m.pck(pred, gt, joints=(1, 2), batch_size=1) == pytest.approx(pooled)  # clean: batches irrelevant
+    assert m.pck(pred, gt, joints=(1, 2), compat="mixstage") == pytest.approx(pooled)  # one call
+    # batch_size=1 gives 4 calls; the running averages after each are (1,1), (3/4,1), (4/6,1), (5/8,1),
+    # and the meter averages their means with equal weights (2 joints x 1 frame per call).
+    quirk = m.pck(pred, gt, joints=(1, 2), compat="mixstage", batch_size=1)
+    expect = (1 + (0.75 + 1) / 2 + (4 / 6 + 1) / 2 + 0.8125) / 4
+    assert quirk["pck_0.1"] == pytest.approx(5 / 8) and quirk["pck"] == pytest.approx(expect)
+    assert quirk["pck"] != pytest.approx(pooled["pck"])
+
+
+def test_pck_unequal_two_calls_by_hand():
+    gt = np.tile(_frame(j1=(0, 0), j2=(10, 0)), (4, 1, 1))
+    pred = gt.copy()
+    pred[:3, 0, 1] = 1.5  # first call of 3 windows: (0.5, 1) each
+    pred[3, 0, 1] = 0.5  # second call of 1 window: (1, 1)
+    out = m.pck(pred, gt, joints=(1, 2), compat="mixstage", batch_size=3)
+    # after call 1: (0.5, 1) -> 0.75, weight 6; after call 2: (5/8, 1) -> 0.8125, weight 2.
+    assert out["pck"] == pytest.approx((0.75 * 6 + 0.8125 * 2) / 8)
+    assert out["pck_0.1"] == pytest.approx(5 / 8)
+
+
+def test_pck_rejects_bad_input():
+    with pytest.raises(ValueError):
+        m.pck(np.zeros((2, 104)), np.zeros((3, 104)))
+    with pytest.raises(ValueError):
+        m.pck(np.zeros((2, 96)), np.zeros((2, 96)))
+    with pytest.raises(ValueError):
+        m.pck(np.zeros((2, 104)), np.zeros((2, 104)), compat="paper")
+
+
+# -------------------------------------------------------------------------------------------- mode F1
+
+def test_mode_f1_by_hand_and_against_sklearn():
+    from sklearn.metrics import f1_score
+    gt, pred = [0, 0, 1, 1], [0, 1, 1, 1]
+    # class 0: P 1, R 1/2, F1 2/3; class 1: P 2/3, R 1, F1 0.8; weights 2 and 2.
+    assert m.mode_f1(pred, gt) == pytest.approx((2 / 3 + 0.8) / 2)
+    assert m.mode_f1(pred, gt) == pytest.approx(f1_score(gt, pred, average="weighted"))
+    # Classes never predicted get F1 0 (0/0 -> 0), not NaN.
+    assert m.mode_f1([0, 0, 0], [0, 1, 2]) == pytest.approx((0.5 * 1) / 3)
+    assert m.mode_f1(np.array([[3, 3]]), np.array([[3, 3]])) == 1.0
+
+
+def test_mode_labels_use_the_cached_centres_and_compat_velocity():
+    A, B = np.zeros(96), np.full(96, 2.0)
+    centres = features(np.stack([A, B, B])[None])  # rows: A still, B moving (from A), B still
+    pri = Priors(centres)
+    windows = np.stack([np.stack([A, A]), np.stack([B, B])])  # (2, 2, 96)
+    assert m.mode_labels(windows, pri).tolist() == [[0, 0], [2, 2]]
+    # Official: velocity over the flattened 4-frame sequence, so window 2 starts "moving".
+    assert m.mode_labels(windows, pri, compat="mixstage").tolist() == [[0, 0], [1, 2]]
+    full = np.full((2, 2, 104), 999.0)  # masked joints hold junk; they are dropped
+    full[..., sk.feature_columns(m.KEPT_JOINTS)] = windows
+    assert m.mode_labels(full, pri).tolist() == [[0, 0], [2, 2]]
+    assert m.mode_labels(full[0], pri).tolist() == [0, 0]
+    assert m.mode_f1(m.mode_labels(full, pri), m.mode_labels(windows, pri)) == 1.0
+
+
+# ------------------------------------------------------------------------------------ inception score
+
+def test_inception_score_by_hand():
+    assert m.inception_score(np.eye(4), splits=1) == pytest.approx((4.0, 0.0))
+    assert m.inception_score(np.full((6, 3), 1 / 3), splits=2)[0] == pytest.approx(1.0)
+    p = np.array([[0.5, 0.5], [1.0, 0.0]])
+    marg = np.array([0.75, 0.25])
+    kl = 0.5 * (2 * 0.5 * math.log(0.5)) - (marg * np.log(marg)).sum()
+    assert m.inception_score(p, splits=1)[0] == pytest.approx(math.exp(kl))
+    assert m.inception_score(p, compat="mixstage")[0] == pytest.approx(math.exp(kl), rel=1e-5)
+
+
+def test_inception_score_one_split_vs_ten():
+    p = np.repeat(np.eye(2), 10, axis=0)  # 10 rows of class 0, then 10 of class 1
+    assert m.inception_score(p, splits=10) == pytest.approx((1.0, 0.0))  # each split holds one class
+    one, std = m.inception_score(p, splits=10, compat="mixstage")  # the official code ignores splits
+    assert one == pytest.approx(2.0, rel=1e-5) and std == 0.0
+    mean, std = m.inception_score(np.r_[np.eye(2), [[1.0, 0.0], [1.0, 0.0]]], splits=2)
+    assert mean == pytest.approx((2 + 1) / 2) and std == pytest.approx(0.5)
+
+
+def test_classifier_probs_runs_the_speaker_classifier():
+    torch = pytest.importorskip("torch")
+    from pats.models.classifier import SpeakerClassifier
+    torch.manual_seed(0)
+    model = SpeakerClassifier(n_speakers=3, widths=(8, 8, 8, 8, 8))
+    x = np.random.default_rng(0).normal(size=(5, 64, 96)).astype(np.float32)
+    probs = m.classifier_probs(model, x, batch_size=2)
+    assert probs.shape == (5, 3) and np.allclose(probs.sum(1), 1)
+    full = np.zeros((5, 64, 104), np.float32)
+    full[..., sk.feature_columns(m.KEPT_JOINTS)] = x
+    assert np.allclose(m.classifier_probs(model, torch.from_numpy(full)), probs, atol=1e-6)
+    assert 1.0 <= m.inception_score(probs, splits=1)[0] <= 3.0
+
+
+# ------------------------------------------------------------------------------ FID, L1, diversity
+
+def test_fid_by_hand():
+    # 1-d: means 3 and 1, unbiased variances 8 and 2: (3-1)^2 + 8 + 2 - 2 sqrt(16) = 6.
+    assert m.fid([[1.0], [5.0]], [[0.0], [2.0]], joints=None) == pytest.approx(6.0)
+    gt = np.random.default_rng(0).normal(size=(4, 60, 104))
+    assert m.fid(gt, gt) == pytest.approx(0.0, abs=1e-6)
+    shifted = gt.copy()
+    shifted[..., sk.feature_columns(m.KEPT_JOINTS)] += 0.5
+    shifted[..., 7] += 100  # a masked joint: ignored
+    assert m.fid(shifted, gt) == pytest.approx(96 * 0.25, rel=1e-6)
+
+
+def test_l1_and_velocity_l1_by_hand():
+    gt = np.zeros((2, 3, 104))
+    pred = gt.copy()
+    pred[0, :, 1] = [0, 1, 2]  # joint 1 x ramps in window 0
+    pred[1, :, 1] = 10  # and sits still at 10 in window 1
+    pred[..., 0] = 100  # the neck is masked: ignored
+    assert m.l1(pred, gt) == pytest.approx((0 + 1 + 2 + 30) / (6 * 96))
+    # Differences within windows only: 1, 1 in window 0, nothing in window 1 (no 2 -> 10 jump).
+    assert m.velocity_l1(pred, gt) == pytest.approx(2 / (4 * 96))
+    assert m.l1(pred, gt, joints=(0,)) == pytest.approx(100 / 2)
+
+
+def test_diversity_by_hand():
+    pose = np.zeros((2, 104))
+    pose[0, 1], pose[1, 1] = 2, -2
+    assert m.diversity(pose) == pytest.approx(4 / (2 * 96))
+    mean = np.zeros(104)
+    mean[J + 1] = 3  # training-mean y of joint 1
+    assert m.diversity(pose, mean) == pytest.approx((4 + 6) / (2 * 96))
+
+
+# ------------------------------------------------------------------------------ bootstrap, seeds
+
+def test_paired_bootstrap_identical_and_different():
+    rng = np.random.default_rng(1)
+    a = rng.normal(0.5, 0.2, size=40)
+    same = m.paired_bootstrap(a, a.copy(), n=2000)
+    assert same.diff == 0.0 and same.p_value == 1.0 and same.ci == (0.0, 0.0)
+    b = a - 1.0 + rng.normal(0, 0.05, size=40)
+    diff = m.paired_bootstrap(a, b, n=2000)
+    assert diff.p_value == 0.0 and diff.ci[0] > 0.8 and diff.ci[1] < 1.2
+    assert diff.ci[0] <= diff.diff <= diff.ci[1]
+
+
+def test_paired_bootstrap_is_deterministic_per_seed():
+    rng = np.random.default_rng(2)
+    a, b = rng.normal(size=30), rng.normal(size=30)
+    r1, r2 = m.paired_bootstrap(a, b, n=3000, seed=7), m.paired_bootstrap(a, b, n=3000, seed=7)
+    assert r1 == r2 and 0.0 < r1.p_value <= 1.0
+    assert m.paired_bootstrap(a, b, n=3000, seed=8).ci != r1.ci
+    med = m.paired_bootstrap(a, b, n=500, seed=7, statistic=np.median)
+    assert med.diff == pytest.approx(np.median(a) - np.median(b))
+    with pytest.raises(ValueError):
+        m.paired_bootstrap(a, b[:-1])
+
+
+def test_mean_std_over_seeds():
+    assert m.mean_std([1.0, 2.0, 3.0]) == pytest.approx((2.0, 1.0))
+    out = m.mean_std([{"pck": 0.5, "f1": 1.0}, {"pck": 0.7, "f1": 1.0, "is": 2.0}])
+    assert set(out) == {"pck", "f1"}
+    assert out["pck"] == pytest.approx((0.6, math.sqrt(0.02))) and out["f1"] == pytest.approx((1.0, 0.0))
+    mean, std = m.mean_std([4.0])
+    assert mean == 4.0 and math.isnan(std)
