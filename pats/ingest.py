@@ -176,7 +176,8 @@ def _reusable(shard_dir: Path, digests: dict[str, str]) -> dict[str, list[dict]]
                     continue
             except (OSError, KeyError, ValueError):
                 pass
-        path.unlink()
+        if path.is_file():  # a stale or half-written shard of ours; anything else is left alone
+            path.unlink()
     return dict(sorted(records.items()))
 
 
