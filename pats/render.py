@@ -1,0 +1,510 @@
+"""Pictures of poses and results, drawn with OpenCV only (no matplotlib).
+
+* `skeleton_frame` / `fit`: one 52-joint skeleton drawn on a canvas, bones from `skeleton.PARENTS`;
+* `render_video`: ground truth beside generated gestures as an mp4 (fourcc "mp4v"), with a wav
+  muxed in by ffmpeg where ffmpeg is installed (`mux_audio`);
+* `heatmap_grid`: the style-content grid of Mix-StAGE Fig. 7 (rows = style speaker, columns =
+  content/audio speaker), each cell coloured by its value with the number written in;
+* `tsne_plot`: a t-SNE of the gesture space as in Fig. 2, points coloured by label, with a legend;
+* `loss_curves`: one polyline per curve on axes with ticks, with a legend.
+
+Every picture is deterministic for the same input; every function returns the path it wrote.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import cv2
+import numpy as np
+
+from . import pose as _pose
+from . import skeleton as sk
+
+log = logging.getLogger(__name__)
+
+#: Canvas colour (BGR) of every picture.
+BACKGROUND: tuple[int, int, int] = (255, 255, 255)
+#: Bone colours (BGR) per part. As in the paper's figures, red is the right arm and blue the left.
+PART_COLORS: dict[str, tuple[int, int, int]] = {
+    "center": (90, 90, 90),       # neck, nose, eyes
+    "right_arm": (40, 40, 220),   # red
+    "left_arm": (220, 90, 30),    # blue
+    "right_hand": (0, 140, 255),  # orange
+    "left_hand": (200, 170, 0),   # teal
+}
+_FONT = cv2.FONT_HERSHEY_SIMPLEX
+_TEXT = (30, 30, 30)
+_AXIS = (60, 60, 60)
+_GRID = (225, 225, 225)
+
+
+def part_of(j: int) -> str:
+    """The colour part of joint `j` (the bone from j to its parent takes this part's colour)."""
+    if j in sk.LEFT_HAND:
+        return "left_hand"
+    if j in sk.RIGHT_HAND:
+        return "right_hand"
+    if j in (sk.RSHOULDER, sk.RELBOW, sk.RWRIST):
+        return "right_arm"
+    if j in (sk.LSHOULDER, sk.LELBOW, sk.LWRIST):
+        return "left_arm"
+    return "center"
+
+
+def palette(n: int) -> list[tuple[int, int, int]]:
+    """`n` distinct, deterministic BGR colours (hues spread by the golden ratio)."""
+    out = []
+    for i in range(n):
+        h = int((i * 0.618033988749895 % 1.0) * 180)
+        s, v = (230, 210) if i % 2 == 0 else (200, 170)
+        bgr = cv2.cvtColor(np.uint8([[[h, s, v]]]), cv2.COLOR_HSV2BGR)[0, 0]
+        out.append(tuple(int(c) for c in bgr))
+    return out
+
+
+def _ascii(text: object) -> str:
+    """OpenCV's Hershey fonts draw ASCII only."""
+    return str(text).encode("ascii", "replace").decode("ascii")
+
+
+def _text(img: np.ndarray, text: object, org: tuple[int, int], scale: float = 0.5,
+          color: tuple[int, int, int] = _TEXT, thickness: int = 1, anchor: str = "left") -> None:
+    """Draw text with its baseline at org[1]; anchor 'left', 'center' or 'right' on org[0]."""
+    t = _ascii(text)
+    (w, _), _ = cv2.getTextSize(t, _FONT, scale, thickness)
+    x = org[0] - (w // 2 if anchor == "center" else w if anchor == "right" else 0)
+    cv2.putText(img, t, (int(x), int(org[1])), _FONT, scale, color, thickness, cv2.LINE_AA)
+
+
+def _text_size(text: object, scale: float = 0.5, thickness: int = 1) -> tuple[int, int]:
+    (w, h), base = cv2.getTextSize(_ascii(text), _FONT, scale, thickness)
+    return w, h + base
+
+
+def _write_png(out_png: str | os.PathLike, img: np.ndarray) -> Path:
+    path = Path(out_png)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(path), img):
+        raise OSError(f"cv2.imwrite could not write {path}")
+    return path
+
+
+# --------------------------------------------------------------------------------------- skeletons
+
+def fit(poses: np.ndarray, size: tuple[int, int] = (360, 320), margin: float = 0.08) -> np.ndarray:
+    """Map poses (..., 52, 2) in pixels into a (h, w) canvas, one transform for all of them.
+
+    The bounding box of every finite point over the whole sequence (and every panel, if the input
+    stacks several) is scaled uniformly (aspect ratio kept) to fill the canvas less `margin` on each
+    side, and centred. A degenerate box (one point) is centred unscaled. Non-finite points stay so.
+    """
+    p = np.asarray(poses, dtype=np.float64)
+    h, w = size
+    finite = np.isfinite(p).all(axis=-1)
+    if not finite.any():
+        return p.copy()
+    pts = p[finite]
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    span = hi - lo
+    avail = np.array([w, h], dtype=np.float64) * (1.0 - 2.0 * margin)
+    with np.errstate(divide="ignore"):
+        ratios = np.where(span > 0, avail / np.where(span > 0, span, 1.0), np.inf)
+    scale = float(ratios.min()) if np.isfinite(ratios).any() else 1.0
+    centre_src = (lo + hi) / 2.0
+    centre_dst = np.array([w, h], dtype=np.float64) / 2.0
+    return (p - centre_src) * scale + centre_dst
+
+
+def skeleton_frame(pose_xy: np.ndarray, size: tuple[int, int] = (360, 320),
+                   color: tuple[int, int, int] | Mapping[str, tuple[int, int, int]] | None = None,
+                   confidence: np.ndarray | None = None, image: np.ndarray | None = None,
+                   thickness: int | None = None, background: tuple[int, int, int] = BACKGROUND) -> np.ndarray:
+    """Draw one skeleton (52, 2), already in canvas pixels (see `fit`), as a (h, w, 3) uint8 BGR image.
+
+    Bones go from each joint to its parent in `skeleton.PARENTS`, coloured by part (`PART_COLORS`:
+    right arm red, left arm blue, hands orange / teal, head grey); `color` is one BGR colour for all
+    bones or a dict overriding some parts. `confidence` (52,) fades a bone toward the background by
+    the lower confidence of its two joints (a bone with a joint of confidence 0 is drawn at 25 %).
+    Draws onto `image` (in place) when given, else onto a fresh canvas of `background`.
+    """
+    h, w = size
+    img = np.full((h, w, 3), background, dtype=np.uint8) if image is None else image
+    xy = np.asarray(pose_xy, dtype=np.float64).reshape(sk.N_JOINTS, 2)
+    colors = dict(PART_COLORS)
+    if isinstance(color, Mapping):
+        colors.update(color)
+    elif color is not None:
+        colors = {k: tuple(color) for k in colors}
+    conf = None if confidence is None else np.asarray(confidence, dtype=np.float64).reshape(-1)[: sk.N_JOINTS]
+    base = thickness or max(1, round(min(h, w) / 110))
+    bg = np.asarray(background, dtype=np.float64)
+    for j, parent in enumerate(sk.PARENTS):
+        if parent < 0:
+            continue
+        a, b = xy[j], xy[parent]
+        if not (np.isfinite(a).all() and np.isfinite(b).all()):
+            continue
+        part = part_of(j)
+        c = np.asarray(colors[part], dtype=np.float64)
+        if conf is not None:
+            alpha = float(np.clip(min(conf[j], conf[parent]), 0.0, 1.0))
+            alpha = 0.25 if alpha <= 0 else 0.25 + 0.75 * alpha
+            c = alpha * c + (1 - alpha) * bg
+        t = base if part.endswith("hand") else base * 2
+        cv2.line(img, (int(round(a[0])), int(round(a[1]))), (int(round(b[0])), int(round(b[1]))),
+                 tuple(int(v) for v in c), t, cv2.LINE_AA)
+    for j in (sk.NECK, sk.NOSE, sk.RWRIST, sk.LWRIST):  # a few joint dots
+        p = xy[j]
+        if np.isfinite(p).all():
+            cv2.circle(img, (int(round(p[0])), int(round(p[1]))), base + 1, colors[part_of(j)], -1, cv2.LINE_AA)
+    return img
+
+
+# ------------------------------------------------------------------------------------------- video
+
+def mux_audio(video: str | os.PathLike, audio: str | os.PathLike, out: str | os.PathLike) -> bool:
+    """Mux `audio` into `video`, writing `out` (video stream copied, audio AAC, cut to the shorter).
+
+    Returns False, writing nothing, when ffmpeg is not installed or fails (the reason is logged).
+    """
+    ffmpeg = shutil.which("ffmpeg")
+    if ffmpeg is None:
+        log.warning("ffmpeg not found: %s written without audio", video)
+        return False
+    cmd = [ffmpeg, "-y", "-loglevel", "error", "-i", str(video), "-i", str(audio),
+           "-map", "0:v:0", "-map", "1:a:0", "-c:v", "copy", "-c:a", "aac", "-shortest", str(out)]
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    if res.returncode != 0:
+        log.warning("ffmpeg could not mux %s into %s: %s", audio, video, res.stderr.strip())
+        return False
+    return True
+
+
+def video_frames(panels: Mapping[str, np.ndarray], size: tuple[int, int] = (360, 320),
+                 confidence: Mapping[str, np.ndarray] | None = None, title_height: int = 32):
+    """Yield the frames of `render_video` (BGR uint8), panels side by side under their titles.
+
+    `panels` maps a title to a (T, 104) `pose/data` array (all the same T); they share one `fit`
+    transform so that their sizes and positions compare. `confidence` optionally maps a title to
+    its (T, 104) or (T, 52) confidences.
+    """
+    if not panels:
+        raise ValueError("render_video needs at least one panel")
+    names = list(panels)
+    xy = [_pose.from_pats(np.asarray(panels[n], dtype=np.float64)) for n in names]
+    lengths = {len(x) for x in xy}
+    if len(lengths) != 1:
+        raise ValueError(f"panels differ in length: { {n: len(x) for n, x in zip(names, xy)} }")
+    t_len = lengths.pop()
+    h, w = size
+    fitted = fit(np.stack(xy), size=(h, w))
+    confs = []
+    for n in names:
+        c = None if confidence is None or n not in confidence else np.asarray(confidence[n])[:, : sk.N_JOINTS]
+        confs.append(c)
+    sep = 2
+    width = len(names) * w + (len(names) - 1) * sep
+    height = title_height + h
+    width += width % 2  # even sizes keep every codec happy
+    height += height % 2
+    header = np.full((height, width, 3), BACKGROUND, dtype=np.uint8)
+    for i, n in enumerate(names):
+        x0 = i * (w + sep)
+        _text(header, n, (x0 + w // 2, title_height - 10), scale=0.6, anchor="center")
+        if i:
+            header[:, x0 - sep: x0] = (200, 200, 200)
+    header[title_height - 1, :] = (200, 200, 200)
+    for t in range(t_len):
+        frame = header.copy()
+        for i in range(len(names)):
+            x0 = i * (w + sep)
+            view = frame[title_height: title_height + h, x0: x0 + w]
+            skeleton_frame(fitted[i, t], size=(h, w), confidence=None if confs[i] is None else confs[i][t],
+                           image=view)
+        _text(frame, f"{t + 1}/{t_len}", (width - 6, height - 6), scale=0.4, color=(150, 150, 150), anchor="right")
+        yield frame
+
+
+def render_video(out_path: str | os.PathLike, panels: Mapping[str, np.ndarray], fps: float = 15,
+                 size: tuple[int, int] = (360, 320), audio: str | os.PathLike | None = None,
+                 confidence: Mapping[str, np.ndarray] | None = None) -> Path:
+    """Write the skeleton animation of `panels` (title -> (T, 104)) side by side to an mp4.
+
+    Each panel is `size` = (h, w) under a title bar; frames are deterministic (see `video_frames`).
+    The video is written with cv2.VideoWriter (fourcc "mp4v"). When `audio` (a wav path) is given and
+    ffmpeg is installed, it is muxed into the final file; otherwise the silent video is kept and a
+    warning logged. Returns the path of the mp4.
+    """
+    out = Path(out_path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    frames = video_frames(panels, size=size, confidence=confidence)
+    first = next(frames)
+    height, width = first.shape[:2]
+    silent = out
+    mux = audio is not None and shutil.which("ffmpeg") is not None
+    if audio is not None and not mux:
+        log.warning("ffmpeg not found: %s written without the audio of %s", out, audio)
+    if mux:
+        fd, tmp = tempfile.mkstemp(suffix=".mp4", dir=out.parent)
+        os.close(fd)
+        silent = Path(tmp)
+    writer = cv2.VideoWriter(str(silent), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (width, height))
+    if not writer.isOpened():
+        raise OSError(f"cv2.VideoWriter could not open {silent} (mp4v)")
+    try:
+        writer.write(first)
+        for frame in frames:
+            writer.write(frame)
+    finally:
+        writer.release()
+    if mux:
+        try:
+            if not mux_audio(silent, audio, out):
+                shutil.move(str(silent), str(out))
+        finally:
+            if silent.exists():
+                silent.unlink()
+    return out
+
+
+# ----------------------------------------------------------------------------------------- heatmap
+
+def _colormap(values01: np.ndarray, cmap: int = cv2.COLORMAP_VIRIDIS) -> np.ndarray:
+    """(n,) values in [0, 1] to (n, 3) BGR uint8 colours."""
+    v = np.clip(np.nan_to_num(values01, nan=0.0), 0, 1)
+    return cv2.applyColorMap(np.round(v * 255).astype(np.uint8).reshape(-1, 1), cmap).reshape(-1, 3)
+
+
+def heatmap_grid(out_png: str | os.PathLike, matrix: np.ndarray, row_labels: Sequence[str],
+                 col_labels: Sequence[str], title: str = "", cell: int = 72, fmt: str = "{:.2f}",
+                 row_axis: str = "style", col_axis: str = "content (audio)",
+                 vmin: float | None = None, vmax: float | None = None) -> Path:
+    """The style-content grid of Mix-StAGE Fig. 7 as a PNG: rows = style speaker, columns = audio speaker.
+
+    Each cell is coloured by its value (viridis, `vmin`..`vmax`, default the finite range) with the
+    value written in (`fmt`); NaN cells are grey. A colour bar on the right gives the scale.
+    """
+    m = np.asarray(matrix, dtype=np.float64)
+    if m.ndim != 2 or m.shape != (len(row_labels), len(col_labels)):
+        raise ValueError(f"matrix {m.shape} does not match {len(row_labels)} row and {len(col_labels)} column labels")
+    rows, cols = m.shape
+    finite = np.isfinite(m)
+    lo = vmin if vmin is not None else (float(m[finite].min()) if finite.any() else 0.0)
+    hi = vmax if vmax is not None else (float(m[finite].max()) if finite.any() else 1.0)
+    span = hi - lo if hi > lo else 1.0
+    label_w = max([_text_size(s, 0.5)[0] for s in row_labels] + [0]) + 14
+    col_label_h = max([_text_size(s, 0.45)[0] for s in col_labels] + [0])  # written vertically if long
+    vertical = col_label_h > cell - 6
+    top_labels = (col_label_h + 12) if vertical else 26
+    title_h = 40 if title else 12
+    left = 28 + label_w
+    top = title_h + 22 + top_labels
+    bar_w, bar_gap = 18, 20
+    right = bar_gap + bar_w + 70
+    width = left + cols * cell + right
+    height = top + rows * cell + 16
+    img = np.full((height, width, 3), BACKGROUND, dtype=np.uint8)
+    if title:
+        _text(img, title, (width // 2, 28), scale=0.7, thickness=2, anchor="center")
+    _text(img, col_axis, (left + cols * cell // 2, title_h + 14), scale=0.5, anchor="center")
+    # the row axis label, vertical along the left edge
+    ax = np.full((20, max(1, _text_size(row_axis, 0.5)[0] + 4), 3), BACKGROUND, dtype=np.uint8)
+    _text(ax, row_axis, (2, 15), scale=0.5)
+    ax = cv2.rotate(ax, cv2.ROTATE_90_COUNTERCLOCKWISE)
+    y0 = max(0, top + rows * cell // 2 - ax.shape[0] // 2)
+    hh = min(ax.shape[0], height - y0)
+    img[y0: y0 + hh, 4: 4 + ax.shape[1]] = ax[:hh]
+    colours = _colormap(((m - lo) / span).reshape(-1)).reshape(rows, cols, 3)
+    for r in range(rows):
+        _text(img, row_labels[r], (left - 8, top + r * cell + cell // 2 + 5), scale=0.5, anchor="right")
+        for c in range(cols):
+            x, y = left + c * cell, top + r * cell
+            colour = tuple(int(v) for v in colours[r, c]) if finite[r, c] else (190, 190, 190)
+            cv2.rectangle(img, (x, y), (x + cell - 1, y + cell - 1), colour, -1)
+            b, g, rr = colour
+            lum = 0.114 * b + 0.587 * g + 0.299 * rr
+            ink = (0, 0, 0) if lum > 140 else (255, 255, 255)
+            label = fmt.format(m[r, c]) if finite[r, c] else "-"
+            _text(img, label, (x + cell // 2, y + cell // 2 + 5), scale=0.45, color=ink, anchor="center")
+    cv2.rectangle(img, (left - 1, top - 1), (left + cols * cell, top + rows * cell), _AXIS, 1)
+    for c in range(cols):
+        cx = left + c * cell + cell // 2
+        if vertical:
+            lab = np.full((20, _text_size(col_labels[c], 0.45)[0] + 4, 3), BACKGROUND, dtype=np.uint8)
+            _text(lab, col_labels[c], (2, 15), scale=0.45)
+            lab = cv2.rotate(lab, cv2.ROTATE_90_COUNTERCLOCKWISE)
+            ys = top - 6 - lab.shape[0]
+            xs = cx - lab.shape[1] // 2
+            img[max(ys, 0): top - 6, xs: xs + lab.shape[1]] = lab[max(0, -ys):]
+        else:
+            _text(img, col_labels[c], (cx, top - 8), scale=0.45, anchor="center")
+    # colour bar
+    bx, by, bh = left + cols * cell + bar_gap, top, rows * cell
+    ramp = _colormap(np.linspace(1, 0, bh)).reshape(bh, 1, 3)
+    img[by: by + bh, bx: bx + bar_w] = np.repeat(ramp, bar_w, axis=1)
+    cv2.rectangle(img, (bx - 1, by - 1), (bx + bar_w, by + bh), _AXIS, 1)
+    for frac in (0.0, 0.5, 1.0):
+        yy = int(by + (1 - frac) * (bh - 1))
+        cv2.line(img, (bx + bar_w, yy), (bx + bar_w + 4, yy), _AXIS, 1)
+        _text(img, fmt.format(lo + frac * span if hi > lo else lo), (bx + bar_w + 7, yy + 5), scale=0.4)
+    return _write_png(out_png, img)
+
+
+# --------------------------------------------------------------------------------------- scatter
+
+#: Largest N embedded with the exact t-SNE gradient (O(N^2) memory and time per iteration).
+EXACT_TSNE_MAX: int = 2000
+
+
+def tsne_embed(features: np.ndarray, seed: int = 0, perplexity: float = 30.0, max_iter: int = 1000) -> np.ndarray:
+    """2-D t-SNE (sklearn, PCA init) of `features` (N, D); the perplexity is clipped below N for small N.
+
+    Up to `EXACT_TSNE_MAX` points the exact gradient is used (far faster than Barnes-Hut for small N,
+    and free of its thread start-up cost); above, Barnes-Hut.
+    """
+    x = np.asarray(features, dtype=np.float64).reshape(len(features), -1)
+    n = len(x)
+    if n == 0:
+        return np.zeros((0, 2))
+    if n < 3:  # t-SNE needs a perplexity below N and at least a few points
+        return np.stack([np.arange(n, dtype=np.float64), np.zeros(n)], axis=1)
+    from sklearn.manifold import TSNE
+
+    perp = float(min(perplexity, max(1.0, (n - 1) / 3.0)))
+    tsne = TSNE(n_components=2, perplexity=perp, init="pca", random_state=seed, learning_rate="auto",
+                max_iter=max(250, int(max_iter)), method="exact" if n <= EXACT_TSNE_MAX else "barnes_hut")
+    return tsne.fit_transform(x)
+
+
+def _legend(img: np.ndarray, items: Sequence[tuple[str, tuple[int, int, int]]], x: int, y: int,
+            line: bool = False) -> None:
+    """A boxed legend whose top-left is (x, y)."""
+    if not items:
+        return
+    row = 20
+    w = max(_text_size(name, 0.45)[0] for name, _ in items) + 40
+    h = row * len(items) + 8
+    cv2.rectangle(img, (x, y), (x + w, y + h), (255, 255, 255), -1)
+    cv2.rectangle(img, (x, y), (x + w, y + h), (170, 170, 170), 1)
+    for i, (name, colour) in enumerate(items):
+        cy = y + 14 + i * row
+        if line:
+            cv2.line(img, (x + 6, cy), (x + 26, cy), colour, 2, cv2.LINE_AA)
+        else:
+            cv2.circle(img, (x + 16, cy), 5, colour, -1, cv2.LINE_AA)
+        _text(img, name, (x + 32, cy + 5), scale=0.45)
+
+
+def tsne_plot(out_png: str | os.PathLike, features: np.ndarray, labels: Sequence, seed: int = 0,
+              title: str = "t-SNE of the gesture space", size: tuple[int, int] = (600, 760),
+              max_iter: int = 1000) -> Path:
+    """Fig. 2-style PNG: the t-SNE of `features` (N, D), one colour per label, legend on the right."""
+    labels = np.asarray(labels)
+    if len(labels) != len(features):
+        raise ValueError(f"{len(features)} feature rows but {len(labels)} labels")
+    emb = tsne_embed(features, seed=seed, max_iter=max_iter)
+    h, w = size
+    classes = sorted(set(labels.tolist()), key=str)
+    colours = dict(zip(classes, palette(len(classes))))
+    legend_w = (max([_text_size(c, 0.45)[0] for c in classes] + [0]) + 52) if classes else 0
+    img = np.full((h, w, 3), BACKGROUND, dtype=np.uint8)
+    _text(img, title, ((w - legend_w) // 2, 28), scale=0.65, thickness=2, anchor="center")
+    x0, y0, x1, y1 = 20, 44, w - legend_w - 20, h - 20
+    cv2.rectangle(img, (x0, y0), (x1, y1), (170, 170, 170), 1)
+    if len(emb):
+        fitted = fit(emb[:, None, :], size=(y1 - y0, x1 - x0), margin=0.05)[:, 0] + [x0, y0]
+        for i in range(len(emb)):
+            p = (int(round(fitted[i, 0])), int(round(fitted[i, 1])))
+            cv2.circle(img, p, 4, colours[labels[i].item()], -1, cv2.LINE_AA)
+    _legend(img, [(str(c), colours[c]) for c in classes], x1 + 10, y0)
+    return _write_png(out_png, img)
+
+
+# ------------------------------------------------------------------------------------------- curves
+
+def nice_ticks(lo: float, hi: float, n: int = 5) -> np.ndarray:
+    """About `n` round tick values (1, 2, 5 x 10^k steps) covering [lo, hi]."""
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        return np.array([0.0])
+    if hi <= lo:
+        hi = lo + (abs(lo) if lo else 1.0)
+    raw = (hi - lo) / max(n, 1)
+    mag = 10 ** math.floor(math.log10(raw))
+    step = next(s * mag for s in (1, 2, 5, 10) if s * mag >= raw)
+    start = math.floor(lo / step) * step
+    stop = math.ceil(hi / step) * step
+    return np.round(np.arange(start, stop + step / 2, step), 12)
+
+
+def _tick_label(v: float) -> str:
+    if v == 0:
+        return "0"
+    if abs(v) >= 1e5 or abs(v) < 1e-3:
+        return f"{v:.1e}"
+    return f"{v:.4g}"
+
+
+def loss_curves(out_png: str | os.PathLike, curves: Mapping[str, Sequence[tuple[float, float]]],
+                title: str = "loss", size: tuple[int, int] = (480, 720),
+                xlabel: str = "step", ylabel: str = "loss") -> Path:
+    """PNG of the training curves: one polyline per `curves` name (list of (step, value)), axes with
+    ticks and grid, legend at the top right. Non-finite values are left out of a curve."""
+    h, w = size
+    img = np.full((h, w, 3), BACKGROUND, dtype=np.uint8)
+    data = {}
+    for name, pts in curves.items():
+        a = np.asarray(list(pts), dtype=np.float64).reshape(-1, 2)
+        data[name] = a[np.isfinite(a).all(axis=1)]
+    allp = np.concatenate([a for a in data.values() if len(a)] or [np.zeros((0, 2))])
+    if len(allp):
+        xt = nice_ticks(allp[:, 0].min(), allp[:, 0].max(), 6)
+        yt = nice_ticks(allp[:, 1].min(), allp[:, 1].max(), 5)
+    else:
+        xt, yt = np.array([0.0, 1.0]), np.array([0.0, 1.0])
+    ylab_w = max(_text_size(_tick_label(v), 0.4)[0] for v in yt)
+    x0, x1 = 40 + ylab_w, w - 20
+    y0, y1 = 44, h - 50
+    xlo, xhi = float(xt[0]), float(xt[-1]) if xt[-1] > xt[0] else float(xt[0]) + 1
+    ylo, yhi = float(yt[0]), float(yt[-1]) if yt[-1] > yt[0] else float(yt[0]) + 1
+
+    def px(x, y):
+        return (x0 + (np.asarray(x) - xlo) / (xhi - xlo) * (x1 - x0),
+                y1 - (np.asarray(y) - ylo) / (yhi - ylo) * (y1 - y0))
+
+    _text(img, title, ((x0 + x1) // 2, 28), scale=0.65, thickness=2, anchor="center")
+    for v in xt:
+        xx = int(round(px(v, ylo)[0]))
+        cv2.line(img, (xx, y0), (xx, y1), _GRID, 1)
+        cv2.line(img, (xx, y1), (xx, y1 + 5), _AXIS, 1)
+        _text(img, _tick_label(v), (xx, y1 + 20), scale=0.4, anchor="center")
+    for v in yt:
+        yy = int(round(px(xlo, v)[1]))
+        cv2.line(img, (x0, yy), (x1, yy), _GRID, 1)
+        cv2.line(img, (x0 - 5, yy), (x0, yy), _AXIS, 1)
+        _text(img, _tick_label(v), (x0 - 8, yy + 4), scale=0.4, anchor="right")
+    cv2.line(img, (x0, y1), (x1, y1), _AXIS, 1)
+    cv2.line(img, (x0, y0), (x0, y1), _AXIS, 1)
+    _text(img, xlabel, ((x0 + x1) // 2, h - 12), scale=0.45, anchor="center")
+    _text(img, ylabel, (8, y0 - 10), scale=0.45)
+    colours = dict(zip(data, palette(len(data))))
+    for name, a in data.items():
+        if not len(a):
+            continue
+        a = a[np.argsort(a[:, 0], kind="stable")]
+        xs, ys = px(a[:, 0], a[:, 1])
+        pts = np.round(np.stack([xs, ys], axis=1) * 16).astype(np.int32).reshape(-1, 1, 2)
+        if len(a) == 1:
+            cv2.circle(img, tuple(int(v) for v in np.round([xs[0], ys[0]])), 3, colours[name], -1, cv2.LINE_AA)
+        else:
+            cv2.polylines(img, [pts], False, colours[name], 2, cv2.LINE_AA, shift=4)
+    legend = [(str(n), colours[n]) for n in data]
+    lw = max([_text_size(n, 0.45)[0] for n, _ in legend] + [0]) + 40
+    _legend(img, legend, x1 - lw - 8, y0 + 8, line=True)
+    return _write_png(out_png, img)
