@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 import click
 
@@ -184,6 +185,47 @@ def export(corpus: str, out: str, layout: str, speakers: str) -> None:
                    speakers=names)
     for line in summary.lines():
         click.echo(line)
+
+
+@main.command()
+@click.option("--model", "model_name", type=click.Choice(["mixstage", "stage", "cmixgan", "s2g", "munit"]),
+              default="mixstage", show_default=True, help="The model to train and score.")
+@click.option("--corpus", type=click.Path(exists=True, file_okay=False), required=True, help="An ingested corpus.")
+@click.option("--speakers", required=True, help="Comma-separated speaker set, e.g. corden,lec_cosmic.")
+@click.option("--preset", type=click.Choice(["cpu", "paper"]), default="cpu", show_default=True,
+              help="cpu: every width scaled down together; paper: the published widths.")
+@click.option("--seeds", default="0", show_default=True, help="Comma-separated training seeds.")
+@click.option("--steps", type=click.IntRange(min=1), default=1000, show_default=True, help="Training iterations.")
+@click.option("--device", default="cpu", show_default=True, help="cpu or cuda.")
+@click.option("--batch-size", type=click.IntRange(min=1), default=16, show_default=True)
+@click.option("--eval-every", type=click.IntRange(min=1), default=None, help="Dev evaluation interval [steps/10].")
+@click.option("--out", type=click.Path(file_okay=False), default="bench", show_default=True,
+              help="Run folder: checkpoints, results.json, results.csv, table.md. Re-running resumes.")
+def bench(model_name: str, corpus: str, speakers: str, preset: str, seeds: str, steps: int, device: str,
+          batch_size: int, eval_every: int | None, out: str) -> None:
+    """Train, select on dev, and score a model with PCK, mode F1 and (for multi-speaker models) the
+    inception score of style transfer, beside the mean-pose and random-window references.
+
+    \b
+    Example:
+      pats bench --model mixstage --corpus corpus/ --speakers corden,lec_cosmic --steps 500 --out runs/ms
+    """
+    from pats.bench import run_bench
+
+    def report(event: dict) -> None:
+        if event["event"] == "eval":
+            click.echo(f"  {event['run']}: step {event['step']}, dev {event['dev']:.4f}", err=True)
+        elif event["event"] == "seed_done":
+            click.echo(f"seed {event['seed']} done", err=True)
+
+    try:
+        run_bench(corpus, model=model_name, speakers=[s.strip() for s in speakers.split(",")], preset=preset,
+                  seeds=tuple(int(x) for x in seeds.split(",")), steps=steps, device=device, out=out,
+                  batch_size=batch_size, eval_every=eval_every, progress=report)
+    except (ValueError, RuntimeError, OSError) as exc:
+        raise click.ClickException(str(exc)) from None
+    click.echo((Path(out) / "table.md").read_text(encoding="utf-8"))
+    click.echo(f"results: {out}/results.json, {out}/results.csv, {out}/table.md")
 
 
 def _split_table(corpus) -> str:
