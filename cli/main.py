@@ -28,6 +28,11 @@ class _Bar:
             self.bar.__exit__(None, None, None)
 
 
+def _names(text: str | None) -> list[str] | None:
+    """A comma-separated list of names, or None for none given."""
+    return [n.strip() for n in text.split(",") if n.strip()] if text else None
+
+
 def _run(label: str, fn, errors: tuple[type[Exception], ...], **kwargs):
     """Call a library function with a progress bar; its expected errors become clean messages."""
     bar = _Bar(label)
@@ -126,7 +131,7 @@ def synth(out: str, speakers: int, minutes: float, seed: int, styles: str | None
     target = Path(out)
     if target.exists() and any(target.iterdir()) and not force:
         raise click.ClickException(f"{out} is not empty; pass --force to overwrite it")
-    names = [n.strip() for n in styles.split(",")] if styles else None
+    names = _names(styles)
     unknown = [n for n in names or [] if n not in STYLE_PRESETS]
     if unknown:
         raise click.ClickException(f"unknown style(s) {', '.join(unknown)}; presets: {', '.join(STYLE_PRESETS)}")
@@ -155,7 +160,7 @@ def import_(pats_dir: str, out: str, speakers: str) -> None:
     """
     from pats.release import ReleaseError, import_release
 
-    names = "all" if speakers == "all" else [n.strip() for n in speakers.split(",")]
+    names = "all" if speakers == "all" else _names(speakers)
     summary = _run("import", import_release, (ReleaseError, OSError, ValueError), pats_dir=pats_dir, out=out,
                    speakers=names)
     for line in summary.lines():
@@ -180,7 +185,7 @@ def export(corpus: str, out: str, layout: str, speakers: str) -> None:
     """
     from pats.release import ReleaseError, write_release
 
-    names = "all" if speakers == "all" else [n.strip() for n in speakers.split(",")]
+    names = "all" if speakers == "all" else _names(speakers)
     summary = _run("export", write_release, (ReleaseError, OSError, ValueError), source=corpus, out=out,
                    speakers=names)
     for line in summary.lines():
@@ -219,7 +224,7 @@ def bench(model_name: str, corpus: str, speakers: str, preset: str, seeds: str, 
             click.echo(f"seed {event['seed']} done", err=True)
 
     try:
-        run_bench(corpus, model=model_name, speakers=[s.strip() for s in speakers.split(",")], preset=preset,
+        run_bench(corpus, model=model_name, speakers=_names(speakers), preset=preset,
                   seeds=tuple(int(x) for x in seeds.split(",")), steps=steps, device=device, out=out,
                   batch_size=batch_size, eval_every=eval_every, progress=report)
     except (ValueError, RuntimeError, OSError) as exc:
@@ -262,7 +267,7 @@ def split(corpus: str, by: str, ratios: str, seed: int, list_file: str | None, s
         shares = [float(x) for x in ratios.split(",")]
     except ValueError:
         raise click.ClickException(f"--ratios {ratios!r}: give two numbers such as 0.7,0.1") from None
-    names = [n.strip() for n in speakers.split(",")] if speakers else None
+    names = _names(speakers)
     try:
         result = run(corpus, by=by, ratios=shares, seed=seed, file=list_file, speakers=names)
     except SplitError as exc:
