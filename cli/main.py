@@ -233,6 +233,32 @@ def bench(model_name: str, corpus: str, speakers: str, preset: str, seeds: str, 
     click.echo(f"results: {out}/results.json, {out}/results.csv, {out}/table.md")
 
 
+@main.command()
+@click.argument("run", type=click.Path(exists=True, file_okay=False))
+@click.option("--out", type=click.Path(file_okay=False), default=None, help="Where to write [RUN/render].")
+@click.option("--corpus", type=click.Path(exists=True, file_okay=False), default=None,
+              help="The corpus, if it moved since the run.")
+@click.option("--windows", type=click.IntRange(min=1), default=4, show_default=True,
+              help="Test windows to animate.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed for choosing the windows.")
+def render(run: str, out: str | None, corpus: str | None, windows: int, seed: int) -> None:
+    """Pictures of a `pats bench` run: skeleton videos of ground truth beside the generated gestures, the
+    style x content heatmap of transfer inception scores, a t-SNE of the gesture space, dev curves.
+
+    \b
+    Example:
+      pats render runs/ms --windows 4
+    """
+    from pats.bench import render_run
+
+    try:
+        written = render_run(run, out, corpus=corpus, windows=windows, seed=seed)
+    except (OSError, ValueError, KeyError) as exc:
+        raise click.ClickException(f"{run}: cannot render ({exc})") from None
+    for path in written:
+        click.echo(str(path))
+
+
 def _split_table(corpus) -> str:
     table = corpus.summary()
     if not len(table):

@@ -508,3 +508,59 @@ def run_bench(corpus, model="mixstage", speakers=None, preset="cpu", seeds=(0,),
 
 
 __all__ = ["run_bench", "score", "train_classifier", "train_run", "sha256_file", "REFERENCES", "STYLE_METRICS"]
+
+
+# ------------------------------------------------------------------------------------------ pictures
+
+def render_run(run_dir, out=None, corpus=None, windows: int = 4, seed: int = 0, run_seed: int = 0) -> list[Path]:
+    """Pictures of a finished bench run into ``out`` (default ``<run_dir>/render``): for ``windows`` random
+    test windows a video of the ground truth beside the generated gestures (shoulder-normalised pixels,
+    root-relative; the masked neck, nose and eyes at the root), the style x content heatmap of the transfer
+    inception scores (multi-speaker models), a t-SNE of ground-truth and generated test windows, and the
+    dev-score curve of every trained model. ``corpus`` overrides the path recorded in results.json."""
+    from . import render
+    from .corpus import Corpus
+    from .models import checkpoint
+
+    run_dir = Path(run_dir)
+    results = json.loads((run_dir / "results.json").read_text(encoding="utf-8"))
+    cfg = results["config"]
+    name, speakers = cfg["model"], list(cfg["speakers"])
+    out = Path(out) if out is not None else run_dir / "render"
+    data = _Data(Corpus(corpus or cfg["corpus"]), speakers, cfg["batch_size"])
+    test = data.windows("test")
+    style = test["style"].numpy()
+    seed_dir = run_dir / f"seed{run_seed}"
+    pred = np.zeros(test[POSE].shape, np.float32)
+    if (seed_dir / name).is_dir():  # one multi-speaker model: each window in its own speaker's style
+        pred[:] = _generate(checkpoint.load(seed_dir / name / "best"), test[AUDIO], test["style"])
+    else:  # one model per speaker
+        for i, spk in enumerate(speakers):
+            m = style == i
+            if m.any():
+                model = checkpoint.load(seed_dir / f"{name}_{spk}" / "best")
+                pred[m] = _generate(model, test[AUDIO][m], torch.zeros(int(m.sum()), dtype=torch.long))
+    gt_px, pred_px = _to104(data.pixels(test[POSE].numpy())), _to104(data.pixels(pred))
+    written = []
+    rng = np.random.default_rng(seed)
+    for k, i in enumerate(sorted(rng.choice(len(gt_px), size=min(windows, len(gt_px)), replace=False))):
+        written.append(render.render_video(out / f"window{k}_{speakers[style[i]]}.mp4",
+                                           {"ground truth": gt_px[i], name: pred_px[i]}))
+    transfer = results["runs"][name][f"seed{run_seed}"].get("transfer", {}).get("pairs", {})
+    if transfer:
+        grid = np.full((len(speakers), len(speakers)), np.nan)
+        for pair, value in transfer.items():
+            src, tgt = pair.split("->")
+            grid[speakers.index(tgt), speakers.index(src)] = value["is"]
+        written.append(render.heatmap_grid(out / "transfer_is.png", grid, speakers, speakers,
+                                           title=f"{name}: inception score of style transfer"))
+    features = np.concatenate([gt_px, pred_px])[:, ::4].reshape(2 * len(gt_px), -1)
+    labels = [f"{speakers[s]} (truth)" for s in style] + [f"{speakers[s]} ({name})" for s in style]
+    written.append(render.tsne_plot(out / "tsne.png", features, np.array(labels), seed=seed))
+    curves = {}
+    for state in sorted(seed_dir.glob("*/state.json")):
+        history = json.loads(state.read_text(encoding="utf-8"))["history"]
+        curves[state.parent.name] = [(h["step"], h["dev"]) for h in history]
+    written.append(render.loss_curves(out / "dev_curves.png", curves, title=f"dev {cfg['select']}",
+                                      ylabel=cfg["select"]))
+    return written

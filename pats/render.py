@@ -308,7 +308,7 @@ def heatmap_grid(out_png: str | os.PathLike, matrix: np.ndarray, row_labels: Seq
     top = title_h + 22 + top_labels
     bar_w, bar_gap = 18, 20
     right = bar_gap + bar_w + 70
-    width = left + cols * cell + right
+    width = max(left + cols * cell + right, (_text_size(title, 0.7, 2)[0] + 24) if title else 0)
     height = top + rows * cell + 16
     img = np.full((height, width, 3), BACKGROUND, dtype=np.uint8)
     if title:

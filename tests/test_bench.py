@@ -148,3 +148,21 @@ def test_s2g_one_model_per_speaker(corpus, tmp_path):
     assert set(seed0["per_speaker"]) == set(SPEAKERS)
     assert "transfer" not in seed0 and res["provenance"]["classifier"] is None
     assert set(res["runs"]) == {"s2g", *REFERENCES}
+
+
+def test_render_run_writes_videos_and_plots(ref20, corpus, tmp_path):
+    import cv2
+
+    from pats.bench import render_run
+    out, _ = ref20
+    written = render_run(out, tmp_path / "render", corpus=corpus, windows=2)
+    names = sorted(p.name for p in written)
+    assert [n for n in names if n.endswith(".mp4")] and {"transfer_is.png", "tsne.png", "dev_curves.png"} <= set(names)
+    video = next(p for p in written if p.suffix == ".mp4")
+    cap = cv2.VideoCapture(str(video))
+    ok, frame = cap.read()
+    assert ok and int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 64
+    assert (frame.reshape(-1, 3) < 200).any(axis=1).mean() > 0.005  # bones drawn on the white canvas
+    for png in ("transfer_is.png", "tsne.png", "dev_curves.png"):
+        img = cv2.imread(str(tmp_path / "render" / png))
+        assert img is not None and img.std() > 5

@@ -6,7 +6,7 @@ from cli.main import main
 import rawcorpus as rc
 
 
-@pytest.mark.parametrize("command", [[], ["ingest"], ["info"], ["synth"], ["split"], ["import"], ["export"], ["bench"]])
+@pytest.mark.parametrize("command", [[], ["ingest"], ["info"], ["synth"], ["split"], ["import"], ["export"], ["bench"], ["render"]])
 def test_every_command_has_help_with_an_example(command):
     result = CliRunner().invoke(main, command + ["--help"])
     assert result.exit_code == 0 and "Example" in result.output and "pats " in result.output
