@@ -93,8 +93,7 @@ def ingest(raw: str, out: str, jobs: int | None, strict: bool, fps: float | None
     summary = _run("ingest", run, (IngestError, RawCorpusError), raw=raw, out=out, jobs=jobs, strict=strict,
                    fps=fps, shard_seconds=shard_hours * 3600,
                    settings=Settings(pattern=pattern, min_detected=min_detected, resample=resample))
-    for line in summary.lines():
-        click.echo(line)
+    click.echo("\n".join(summary.lines()))
     for r in summary.rejects[:10]:
         click.echo(f"  rejected: {r.message()}")
     if len(summary.rejects) > 10:
@@ -163,8 +162,7 @@ def import_(pats_dir: str, out: str, speakers: str) -> None:
     names = "all" if speakers == "all" else _names(speakers)
     summary = _run("import", import_release, (ReleaseError, OSError, ValueError), pats_dir=pats_dir, out=out,
                    speakers=names)
-    for line in summary.lines():
-        click.echo(line)
+    click.echo("\n".join(summary.lines()))
 
 
 @main.command()
@@ -188,8 +186,7 @@ def export(corpus: str, out: str, layout: str, speakers: str) -> None:
     names = "all" if speakers == "all" else _names(speakers)
     summary = _run("export", write_release, (ReleaseError, OSError, ValueError), source=corpus, out=out,
                    speakers=names)
-    for line in summary.lines():
-        click.echo(line)
+    click.echo("\n".join(summary.lines()))
 
 
 @main.command()
