@@ -1,10 +1,12 @@
 """Ingest throughput against ceilings measured in the same run on the same files.
 
-Usage: python benchmarks/ingest_bench.py [--raw RAW] [--minutes 30] [--speakers 4] [--repeats 3]
+Usage: python benchmarks/ingest_bench.py [--raw RAW] [--minutes 30] [--speakers 4] [--repeats 3] [--dask]
 
 Ceilings: (1) parsing the same OpenPose JSON alone (read + simdjson + arrays, nothing else);
 (2) computing the same log-mels alone on audio decoded beforehand. End to end: `pats ingest` with
---jobs 1 and --jobs 2 into a fresh folder each time, files in the page cache (one warm-up pass).
+--jobs 1 and --jobs 2 into a fresh folder each time, files in the page cache (one warm-up pass); with
+--dask also `--executor` on a local dask cluster of 2 single-thread worker processes, against the 2-process
+ceilings (the cluster is started and its workers import pats outside the timed part).
 Prints one line and writes benchmarks/results/ingest.json.
 """
 from __future__ import annotations
@@ -94,6 +96,44 @@ def _split(items: list, jobs: int) -> list[list]:
     return [items[i::jobs] for i in range(jobs)]
 
 
+def _end_to_end(raw: Path, work: Path, repeats: int, **kwargs) -> tuple[float, object]:
+    """Median seconds of `repeats` ingest runs, each into a fresh folder, and the last run's summary."""
+    runs = []
+    for r in range(repeats):
+        out = work / f"out{r}"
+        t0 = time.perf_counter()
+        summary = ingest(raw, out, **kwargs)
+        runs.append(time.perf_counter() - t0)
+        shutil.rmtree(out)
+    return statistics.median(runs), summary
+
+
+def _figures(t_e2e: float, ceilings: dict, frames: int, audio_seconds: float, summary) -> dict:
+    """Rates of one end-to-end time and its ratios to the ceilings measured with as many processes."""
+    t_json, t_mel, t_dec = ceilings["json"], ceilings["mel"], ceilings["decode"]
+    return {
+        "seconds_end_to_end": t_e2e, "seconds_json_ceiling": t_json, "seconds_mel_ceiling": t_mel,
+        "frames_per_s": frames / t_e2e, "frames_per_s_ceiling": frames / t_json, "frames_ratio": t_json / t_e2e,
+        "audio_s_per_s": audio_seconds / t_e2e, "audio_s_per_s_ceiling": audio_seconds / t_mel,
+        "audio_ratio": t_mel / t_e2e,
+        "combined_ratio": (t_json + t_mel) / t_e2e,
+        "seconds_decode": t_dec, "with_decode_ratio": (t_json + t_mel + t_dec) / t_e2e,
+        "intervals": summary.ok + summary.partial,
+    }
+
+
+def _dask_end_to_end(raw: Path, work: Path, repeats: int) -> tuple[float, object]:
+    """_end_to_end on a local dask cluster of 2 single-thread worker processes, started beforehand."""
+    import importlib
+
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        with Client(cluster) as client:
+            client.run(importlib.import_module, "pats.ingest")
+        return _end_to_end(raw, work, repeats, executor=cluster.scheduler_address)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--raw", type=Path, help="raw corpus to ingest [default: generate one with pats synth]")
@@ -101,6 +141,7 @@ def main() -> None:
     ap.add_argument("--speakers", type=int, default=4)
     ap.add_argument("--repeats", type=int, default=3, help="runs per measurement; the median is reported")
     ap.add_argument("--out", type=Path, default=HERE / "results" / "ingest.json")
+    ap.add_argument("--dask", action="store_true", help="also time a 2-worker local dask cluster (needs pats[dask])")
     args = ap.parse_args()
     work = Path(tempfile.mkdtemp(prefix="pats-bench-"))
     try:
@@ -119,30 +160,19 @@ def main() -> None:
             except audio.AudioError:
                 pass  # a deliberately broken file of a --faults corpus: ingest rejects it too
         _parse_only(frames)  # warm the page cache
-        results = {}
+        results, ceilings = {}, {}
         for jobs in (1, 2):
-            t_json = statistics.median(_timed(_parse_only, _split(frames, jobs), jobs) for _ in range(args.repeats))
-            t_mel = statistics.median(_timed(_mels_only, _split(decoded, jobs), jobs) for _ in range(args.repeats))
-            t_dec = statistics.median(_timed(_decode_only, _split(good, jobs), jobs) for _ in range(args.repeats))
-            runs = []
-            for r in range(args.repeats):
-                out = work / f"out{jobs}_{r}"
-                t0 = time.perf_counter()
-                summary = ingest(raw, out, jobs=jobs)
-                runs.append(time.perf_counter() - t0)
-                shutil.rmtree(out)
-            t_e2e = statistics.median(runs)
-            results[f"jobs{jobs}"] = {
-                "seconds_end_to_end": t_e2e, "seconds_json_ceiling": t_json, "seconds_mel_ceiling": t_mel,
-                "frames_per_s": len(frames) / t_e2e, "frames_per_s_ceiling": len(frames) / t_json,
-                "frames_ratio": t_json / t_e2e,
-                "audio_s_per_s": audio_seconds / t_e2e, "audio_s_per_s_ceiling": audio_seconds / t_mel,
-                "audio_ratio": t_mel / t_e2e,
-                "combined_ratio": (t_json + t_mel) / t_e2e,
-                "seconds_decode": t_dec, "with_decode_ratio": (t_json + t_mel + t_dec) / t_e2e,
-                "intervals": summary.ok + summary.partial,
-            }
+            ceilings[jobs] = {
+                name: statistics.median(_timed(fn, _split(items, jobs), jobs) for _ in range(args.repeats))
+                for name, fn, items in (("json", _parse_only, frames), ("mel", _mels_only, decoded),
+                                        ("decode", _decode_only, good))}
+            t_e2e, summary = _end_to_end(raw, work, args.repeats, jobs=jobs)
+            results[f"jobs{jobs}"] = _figures(t_e2e, ceilings[jobs], len(frames), audio_seconds, summary)
         results["scaling_2_jobs"] = results["jobs1"]["seconds_end_to_end"] / results["jobs2"]["seconds_end_to_end"]
+        if args.dask:
+            t_e2e, summary = _dask_end_to_end(raw, work, args.repeats)
+            results["dask2"] = _figures(t_e2e, ceilings[2], len(frames), audio_seconds, summary)
+            results["scaling_dask_2_workers"] = results["jobs1"]["seconds_end_to_end"] / t_e2e
         results["corpus"] = {"source_frames": len(frames), "audio_seconds": audio_seconds, "raw": str(args.raw or "synth"),
                              "minutes": args.minutes, "speakers": args.speakers}
         results["machine"] = {"cpus": os.cpu_count(), "python": platform.python_version(), "repeats": args.repeats}
@@ -153,6 +183,9 @@ def main() -> None:
               f"{j1['audio_s_per_s']:.0f} s audio/s ({j1['audio_ratio']:.2f} of log-mel-only), "
               f"{j1['combined_ratio']:.2f} of JSON+log-mel ({j1['with_decode_ratio']:.2f} counting decoding) with 1 job; "
               f"2 jobs {j2['combined_ratio']:.2f} of the 2-process ceiling, {results['scaling_2_jobs']:.2f}x scaling")
+        if args.dask:
+            print(f"dask, 2 workers: {results['dask2']['combined_ratio']:.2f} of the 2-process ceiling, "
+                  f"{results['scaling_dask_2_workers']:.2f}x the 1-job rate")
     finally:
         shutil.rmtree(work, ignore_errors=True)
 

@@ -59,10 +59,25 @@ def main() -> None:
     """
 
 
+def _executor(ctx: click.Context, param: click.Parameter, value: str) -> str:
+    """Reject a bad --executor before any work, with the library's message."""
+    from pats.executors import ExecutorError, dask_address
+
+    try:
+        dask_address(value)
+    except ExecutorError as exc:
+        raise click.BadParameter(str(exc)) from None
+    return value
+
+
 @main.command()
 @click.argument("raw", type=click.Path(exists=True, file_okay=False))
 @click.argument("out", type=click.Path(file_okay=False))
 @click.option("--jobs", "-j", type=click.IntRange(min=1), default=None, help="Worker processes [default: all cores].")
+@click.option("--executor", default="local", show_default=True, callback=_executor,
+              help="Where the per-interval jobs run: 'local' (--jobs processes), or the workers of a "
+                   "dask.distributed scheduler, e.g. dask://10.0.0.5:8786 (--jobs is then unused). The workers "
+                   "must see RAW at the same path (a shared filesystem); the corpus written is the same.")
 @click.option("--strict", is_flag=True, help="Stop with a non-zero exit at the first rejection.")
 @click.option("--fps", type=click.FloatRange(min=0, min_open=True), default=None,
               help="Source frame rate for videos that have none in videos.csv or the interval table.")
@@ -74,7 +89,7 @@ def main() -> None:
               help="Resampler to 16 kHz for log_mel_400 (librosa res_type; PATS used kaiser_best, needs resampy).")
 @click.option("--shard-hours", type=click.FloatRange(min=0, min_open=True), default=1.0, show_default=True,
               help="Hours of intervals per shard file.")
-def ingest(raw: str, out: str, jobs: int | None, strict: bool, fps: float | None, pattern: str,
+def ingest(raw: str, out: str, jobs: int | None, executor: str, strict: bool, fps: float | None, pattern: str,
            min_detected: float, resample: str, shard_hours: float) -> None:
     """Turn a raw corpus (OpenPose JSON, audio, word timings) into aligned HDF5 shards plus a manifest.
 
@@ -85,13 +100,15 @@ def ingest(raw: str, out: str, jobs: int | None, strict: bool, fps: float | None
     \b
     Example:
       pats ingest raw/ corpus/ --jobs 2
+      pats ingest /shared/raw/ corpus/ --executor dask://10.0.0.5:8786
     """
+    from pats.executors import ExecutorError
     from pats.extract import Settings
     from pats.ingest import IngestError, ingest as run
     from pats.raw import RawCorpusError
 
-    summary = _run("ingest", run, (IngestError, RawCorpusError), raw=raw, out=out, jobs=jobs, strict=strict,
-                   fps=fps, shard_seconds=shard_hours * 3600,
+    summary = _run("ingest", run, (IngestError, RawCorpusError, ExecutorError), raw=raw, out=out, jobs=jobs,
+                   executor=executor, strict=strict, fps=fps, shard_seconds=shard_hours * 3600,
                    settings=Settings(pattern=pattern, min_detected=min_detected, resample=resample))
     click.echo("\n".join(summary.lines()))
     for r in summary.rejects[:10]:
@@ -326,6 +343,28 @@ def info(corpus: str) -> None:
                f"{len(rejects)} rejection(s) in rejects.csv")
     for code, n in rejects["code"].value_counts().sort_index().items():
         click.echo(f"  {code}: {n}")
+
+
+@main.command()
+@click.argument("corpus", type=click.Path(exists=True, file_okay=False))
+def validate(corpus: str) -> None:
+    """Check a corpus: every shard against the schema and its checksums, every manifest row against its
+    arrays, and the folder for stray partial files and shards the manifest does not name (see DATASET.md).
+
+    Prints one line per problem and exits with 1, or a single OK line.
+
+    \b
+    Example:
+      pats validate corpus/
+    """
+    from pats.validate import validate as run
+
+    report = run(corpus)
+    for problem in report.problems:
+        click.echo(str(Path(corpus) / str(problem)))
+    if report.problems:
+        raise SystemExit(1)
+    click.echo(f"OK: {report.shards} shards, {report.intervals} intervals checked")
 
 
 if __name__ == "__main__":

@@ -163,6 +163,9 @@ class Corpus(IntervalSource):
         columns = [ok["shard"].to_numpy(), ok["missing"].to_numpy()] + [
             ok[f"{g}_{k}"].to_numpy(np.int64) for g in shards.GROUPS for k in ("offset", "length")]
         self._spans = {iid: tuple(col[i] for col in columns) for i, iid in enumerate(ok["interval_id"])}
+        self._in_shard: dict[str, list[str]] = {}
+        for iid, span in self._spans.items():
+            self._in_shard.setdefault(span[0], []).append(iid)
 
     @property
     def rejects(self) -> pd.DataFrame:
@@ -182,8 +185,25 @@ class Corpus(IntervalSource):
     def _file(self, name: str) -> h5py.File:
         self._same_process()
         if name not in self._files:
-            self._files[name] = h5py.File(self.path / shards.SHARDS_DIR / name, "r")
+            self._files[name] = self._open(name)
         return self._files[name]
+
+    def _open(self, name: str) -> h5py.File:
+        """A shard, checked to hold this manifest's intervals where it says: an ingest may have rewritten it."""
+        where = f"{self.path}: {shards.SHARDS_DIR}/{name}"
+        again = "if an ingest is writing to this folder, open the corpus again when it has finished"
+        try:
+            h5 = h5py.File(self.path / shards.SHARDS_DIR / name, "r")
+            records = shards.read_shard_index(h5)[1]
+        except (OSError, KeyError, ValueError) as exc:
+            raise CorpusError(f"{where} cannot be read ({exc}); {again}") from None
+        stored = {r["interval_id"]: tuple(r[f"{g}_{k}"] for g in shards.GROUPS for k in ("offset", "length"))
+                  for r in records if r.get("status") != "rejected"}
+        if any(stored.get(iid) != self._spans[iid][2:] for iid in self._in_shard.get(name, [])):
+            h5.close()
+            raise CorpusError(f"{where} no longer holds the intervals of the manifest read when the corpus was "
+                              f"opened; {again}")
+        return h5
 
     def _reader(self, shard: str, key: str) -> _ChunkReader | None:
         if (shard, key) not in self._readers:
@@ -191,7 +211,7 @@ class Corpus(IntervalSource):
             reader = None
             if _ChunkReader.usable(ds):
                 try:
-                    reader = _ChunkReader(ds, os.open(self.path / shards.SHARDS_DIR / shard, os.O_RDONLY))
+                    reader = _ChunkReader(ds, os.dup(ds.file.id.get_vfd_handle()))  # the very file checked by _open
                 except (ValueError, OSError):
                     reader = None
             self._readers[(shard, key)] = reader

@@ -78,9 +78,9 @@ class _Rejector:
 
 
 def _pose(task: Task, raw: Path, settings: Settings, reject: _Rejector, sources: list) -> dict | None:
-    folder = os.path.relpath(task.keypoints, raw)
+    folder = task.keypoints
     try:
-        index = openpose.index_frames(task.keypoints, settings.pattern)
+        index = openpose.index_frames(raw / task.keypoints, settings.pattern)
     except openpose.OpenPoseError as exc:
         reject("pose", folder, "keypoints_missing", str(exc), "interval rejected")
         return None

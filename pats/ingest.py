@@ -1,19 +1,24 @@
 """Ingest: a raw corpus into HDF5 shards plus a manifest, in parallel, resumable, deterministic."""
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import json
 import multiprocessing as mp
 import os
+import signal
+import sys
 import time
 from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import pandas as pd
 
-from . import __version__, alignment, audio, pose, shards, transcripts
+from . import __version__, alignment, audio, executors, pose, shards, transcripts
 from .corpus import read_manifest, split_digest
 from .extract import Extracted, Settings, extract, read_words
 from .raw import RawCorpus, Task, video_key
@@ -151,17 +156,43 @@ def _words_of(path: str) -> list[str]:
 
 
 @contextmanager
-def _mapper(jobs: int, raw: Path, settings: Settings, vocab: Vocabulary | None = None) -> Iterator[Callable]:
-    """An ordered map, in this process for one job, else over a pool of `jobs` worker processes."""
+def _mapper(jobs: int, raw: Path, settings: Settings, vocab: Vocabulary | None = None,
+            dask: str | None = None) -> Iterator[Callable]:
+    """An ordered map: over the workers of the dask scheduler `dask`, else in this process for one job,
+    else over a pool of `jobs` worker processes."""
     args = (str(raw), settings, None if vocab is None else vocab.words)
+    if dask is not None:
+        with executors.dask_map(dask, _init, args) as dmap:
+            yield dmap
+        return
     if jobs <= 1:
         _init(*args)
         yield map
         return
     # fork where the platform has it: workers start in milliseconds with every module already imported
     method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
-    with mp.get_context(method).Pool(jobs, initializer=_init, initargs=args) as pool:
-        yield lambda fn, items: pool.imap(fn, items, chunksize=1)
+    # not multiprocessing.Pool: its imap waits forever for the task of a worker that died (kill -9, OOM)
+    pool = ProcessPoolExecutor(jobs, mp_context=mp.get_context(method), initializer=_init_worker, initargs=args)
+    try:
+        yield lambda fn, items: _alive(pool.map(fn, items))
+    finally:
+        pool.shutdown(cancel_futures=True)
+
+
+def _init_worker(*args) -> None:
+    """_init in a pool worker that dies with its coordinator: a kill -9 of the run leaves no worker behind."""
+    if sys.platform == "linux":
+        ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    _init(*args)
+
+
+def _alive(results: Iterator) -> Iterator:
+    """The results of a process pool, where a worker that died stops the run with a message, not a hang."""
+    try:
+        yield from results
+    except BrokenProcessPool:
+        raise IngestError("a worker process died (killed, or out of memory); finished shards are kept, "
+                          "re-run to resume") from None
 
 
 def _reusable(shard_dir: Path, digests: dict[str, str]) -> dict[str, list[dict]]:
@@ -183,12 +214,17 @@ def _reusable(shard_dir: Path, digests: dict[str, str]) -> dict[str, list[dict]]
 
 def ingest(raw: str | os.PathLike, out: str | os.PathLike, jobs: int | None = None, strict: bool = False,
            settings: Settings | None = None, fps: float | None = None, shard_seconds: float = SHARD_SECONDS,
-           progress: Callable[[int, int], None] | None = None) -> Summary:
-    """Ingest the raw corpus `raw` into the corpus folder `out`; re-running resumes where a run stopped."""
+           progress: Callable[[int, int], None] | None = None, executor: str = "local") -> Summary:
+    """Ingest the raw corpus `raw` into the corpus folder `out`; re-running resumes where a run stopped.
+
+    executor: "local" (`jobs` processes here) or "dask://HOST:PORT", a dask.distributed scheduler whose
+    workers see `raw` at the same path (raises executors.ExecutorError where it cannot be used).
+    """
     t0 = time.perf_counter()
     settings = settings or Settings()
     jobs = max(1, jobs or len(os.sched_getaffinity(0)))
-    raw, out = Path(raw), Path(out)
+    dask = executors.dask_address(executor)
+    raw, out = (Path(raw) if dask is None else Path(raw).resolve()), Path(out)  # workers have another cwd
     corpus = RawCorpus(raw, settings.pattern, fps)
     tasks, row_rejects = corpus.plan()
     if strict and row_rejects:
@@ -200,9 +236,9 @@ def ingest(raw: str | os.PathLike, out: str | os.PathLike, jobs: int | None = No
         raise IngestError(f"{out}: cannot create the output folder ({exc.strerror})") from None
 
     files = sorted({str(raw / t.transcript.path) for t in tasks if t.transcript is not None})
-    with _mapper(min(jobs, len(files)), raw, settings) as pmap:
+    with _mapper(min(jobs, len(files)), raw, settings, dask=dask) as pmap:
         vocab = Vocabulary.build(w for words in pmap(_words_of, files) for w in words)
-    with _mapper(jobs, raw, settings, vocab) as pmap:
+    with _mapper(jobs, raw, settings, vocab, dask=dask) as pmap:
         params = feature_params(settings)
         plan = plan_shards(tasks, shard_seconds)
         digests = {name: _digest([params, vocab.digest(), [asdict(t) for t in group]]) for name, group in plan}
@@ -247,7 +283,10 @@ def ingest(raw: str | os.PathLike, out: str | os.PathLike, jobs: int | None = No
                      "shard": ""})
     all_rejects = sorted(row_rejects + [Reject(**d) for rec in rows for d in rec.get("rejects", [])],
                          key=lambda r: (r.row, r.modality, r.file))
-    manifest = write_corpus_files(out, rows, all_rejects, vocab, {
-        "source_table": corpus.table_path.name, "params": params, "shards": [name for name, _ in plan]})
+    try:
+        manifest = write_corpus_files(out, rows, all_rejects, vocab, {
+            "source_table": corpus.table_path.name, "params": params, "shards": [name for name, _ in plan]})
+    except OSError as exc:
+        raise IngestError(f"{out}: writing the manifest failed ({exc}); the shards are kept, re-run to finish") from None
     summary.count(manifest, all_rejects, t0)
     return summary

@@ -65,7 +65,8 @@ def parse_frame(data: bytes, path: str = "<bytes>") -> np.ndarray:
     """Parse one OpenPose frame file into an array (people, 52, 3) of x, y, confidence in PATS joint order."""
     global _PARSER
     try:
-        persons = _parse(data, path)
+        with np.errstate(over="ignore"):  # a number beyond float32 becomes inf, and is refused below
+            persons = _parse(data, path)
     except OpenPoseError:
         # The exception's traceback keeps elements of the document alive, and simdjson refuses to reuse a
         # parser while any exist: start a fresh parser rather than hold the traceback's references.
@@ -75,7 +76,7 @@ def parse_frame(data: bytes, path: str = "<bytes>") -> np.ndarray:
         return np.zeros((0, sk.N_JOINTS, 3), dtype=np.float32)
     kp = persons[0][None] if len(persons) == 1 else np.stack(persons)
     if not np.isfinite(kp).all():
-        raise OpenPoseError(f"{path}: keypoints hold NaN or infinite values")
+        raise OpenPoseError(f"{path}: keypoints hold NaN, infinite or out-of-range (beyond float32) values")
     return kp
 
 
@@ -84,6 +85,8 @@ def _parse(data: bytes, path: str) -> list[np.ndarray]:
         doc = _PARSER.parse(data)
     except (ValueError, UnicodeDecodeError) as exc:
         raise OpenPoseError(f"{path}: not valid JSON ({str(exc).split(':')[0]})") from None
+    except RuntimeError as exc:  # simdjson: JSON it cannot hold (an integer beyond 64 bits, nesting too deep)
+        raise OpenPoseError(f"{path}: cannot be parsed ({str(exc).partition(': ')[2] or exc})") from None
     if not isinstance(doc, simdjson.Object) or "people" not in doc:
         raise OpenPoseError(f"{path}: not an OpenPose file (no 'people' list)")
     people = doc["people"]

@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 
 from .alignment import FPS
+from .names import unsafe
 from .openpose import DEFAULT_PATTERN
 from .rejects import Reject
 
@@ -24,7 +25,6 @@ AUDIO_EXTENSIONS = (".wav", ".flac", ".mp3")
 TRANSCRIPT_EXTENSIONS = (".textgrid", ".json", ".csv")
 
 _CLOCK = re.compile(r"^(?:(\d+):)?(\d+):(\d+(?:\.\d*)?)$")
-_BAD_NAME = re.compile(r"[/\\\x00-\x1f\x7f]")
 
 
 class RawCorpusError(ValueError):
@@ -55,17 +55,6 @@ def video_key(video_fn: str) -> str:
     return video_fn.split(".")[0].replace(" ", "_")
 
 
-def unsafe(name: str) -> str | None:
-    """Why a name from an input file cannot be used as a file or folder name, or None if it can."""
-    if not name:
-        return "is empty"
-    if name in (".", "..") or name.startswith(".."):
-        return "starts with '..'"
-    if _BAD_NAME.search(name):
-        return "contains a path separator or a control character"
-    return None
-
-
 @dataclass(frozen=True)
 class Source:
     """A file used by an interval: its path relative to the raw folder and the file time at the interval start.
@@ -90,7 +79,7 @@ class Task:
     start: float
     end: float
     fps: float
-    keypoints: str
+    keypoints: str  # relative to the raw folder, like the sources: the plan digest must not depend on where RAW is
     audio: Source | None
     transcript: Source | None
     table_row: dict  # the interval table's own fields (start_time, end_time, delta_time, video_fn, video_link)
@@ -162,7 +151,7 @@ class RawCorpus:
 
             bad = next(((f, why) for f in ("interval_id", "speaker") if (why := unsafe(rec[f].strip()))), None)
             if bad:
-                reject("unsafe_name", f"{bad[0]} {rec[bad[0]]!r} {bad[1]}")
+                reject("unsafe_name", f"{bad[0]} {rec[bad[0]]!r:.100} {bad[1]}", file=self.table_path.name)
                 continue
             if iid in seen:
                 reject("duplicate_id", f"interval_id {iid!r} is already used by row {seen[iid]}")
@@ -171,7 +160,7 @@ class RawCorpus:
             video_fn = rec["video_fn"].strip()
             key = video_key(video_fn)
             if why := unsafe(key):
-                reject("unsafe_name", f"video_fn {video_fn!r} {why}")
+                reject("unsafe_name", f"video_fn {video_fn!r:.100} {why}", file=self.table_path.name)
                 continue
             try:
                 start, end = parse_time(rec["start_time"]), parse_time(rec["end_time"])
@@ -198,7 +187,7 @@ class RawCorpus:
                 continue
             tasks.append(Task(
                 row, iid, rec["speaker"].strip(), rec.get("dataset", "").strip(), key, start, end, fps,
-                str(self.root / kp_rel),
+                kp_rel,
                 self._source(iid, key, start, vrec.get("audio"), AUDIO_DIR, audio),
                 self._source(iid, key, start, vrec.get("transcript"), TRANSCRIPTS_DIR, transcripts),
                 {c: rec.get(c, "") for c in COLUMNS if c not in ("interval_id", "speaker", "dataset")},

@@ -48,7 +48,8 @@ from .textmeta import (  # noqa: F401  (UnsafePickleError, pickle_words, unpickl
     META, TextMetaError, UnsafePickleError, pickle_words, pytables_group, read_meta, unpickle_words, word_count,
     write_meta,
 )
-from .raw import parse_time, unsafe, video_key
+from .names import UnsafeNameError, safe_component, unsafe
+from .raw import parse_time, video_key
 from .rejects import Reject
 from .rejects import table as rejects_table
 from .vocab import Vocabulary
@@ -217,7 +218,7 @@ class Release(IntervalSource):
 
             bad = next(((f, why) for f in ("interval_id", "speaker") if (why := unsafe(rec[f]))), None)
             if bad:
-                reject("unsafe_name", f"{bad[0]} {rec[bad[0]]!r} {bad[1]}", "row rejected")
+                reject("unsafe_name", f"{bad[0]} {rec[bad[0]]!r:.100} {bad[1]}", "row rejected")
                 continue
             if iid in seen:
                 reject("duplicate_id", f"interval_id {iid!r} is already used by row {seen[iid]}", "row rejected")
@@ -667,6 +668,16 @@ def _write_missing(path: Path, ids: list[str]) -> None:
     os.replace(tmp, path)
 
 
+def _check_names(m: pd.DataFrame, table: Path) -> None:
+    """Refuse, before anything is written, a speaker or interval_id that is not one safe file name."""
+    for row in m[["row", "speaker", "interval_id"]].itertuples(index=False):
+        for what in ("speaker", "interval_id"):
+            try:
+                safe_component(str(getattr(row, what)), what)
+            except UnsafeNameError as exc:
+                raise ReleaseError(f"{table}: row {row.row}: {exc}; nothing was exported") from None
+
+
 def write_release(source: Corpus | Release | str | os.PathLike, out: str | os.PathLike,
                   speakers: str | Iterable[str] | None = None,
                   progress: Callable[[int, int], None] | None = None) -> ExportSummary:
@@ -705,6 +716,7 @@ def write_release(source: Corpus | Release | str | os.PathLike, out: str | os.Pa
     if len(bad):
         raise ReleaseError(f"interval {bad['interval_id'].iloc[0]!r} has split {bad['split'].iloc[0]!r}: the "
                            f"released tables allow only {', '.join(SPLITS)} (run `pats split` first)")
+    _check_names(m, source.path / (shards.MANIFEST if isinstance(source, Corpus) else RELEASE_TABLE))
     plan = [(row, _keys_of(row)) for _, row in m.iterrows()]
     written = sorted({k for _, keys in plan for k in keys}, key=lambda k: list(RELEASE_DTYPES).index(k)
                      if k in RELEASE_DTYPES else len(RELEASE_DTYPES))

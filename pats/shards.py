@@ -4,6 +4,7 @@ from __future__ import annotations
 import zlib
 import json
 import os
+from contextlib import nullcontext
 from pathlib import Path
 
 import h5py
@@ -76,7 +77,10 @@ class ShardWriter:
         self.path = Path(path)
         self.tmp = self.path.with_name(f".{self.path.name}.partial")
         self.tmp.unlink(missing_ok=True)
-        self._h5 = h5py.File(self.tmp, "w", libver=("v110", "v110"))
+        # Built in memory and written out by plain file writes in close(): on a full disk or a failing device
+        # HDF5 cannot close a file it writes itself (its close keeps failing and the process hangs at exit),
+        # while a failed os.write is an ordinary OSError. A shard is about an hour of one speaker: ~100-200 MB.
+        self._h5 = h5py.File(self.tmp.name, "w", driver="core", backing_store=False, libver=("v110", "v110"))
         for name, value in attrs.items():
             self._h5.attrs[name] = value if not isinstance(value, dict) else json.dumps(value, sort_keys=True)
         self._h5.attrs["schema_version"] = SCHEMA_VERSION
@@ -133,23 +137,32 @@ class ShardWriter:
         self._flush()
         self._h5.create_dataset(_INDEX, data=json.dumps(self._records, sort_keys=True), dtype=_STR,
                                 track_times=False)
+        self._h5.flush()
+        image = self._h5.id.get_file_image()
         self._h5.close()
-        with open(self.tmp, "rb+") as f:
-            os.fsync(f.fileno())
+        try:
+            with open(self.tmp, "wb") as f:
+                f.write(image)
+                f.flush()
+                os.fsync(f.fileno())
+        except BaseException:
+            self.tmp.unlink(missing_ok=True)
+            raise
         os.replace(self.tmp, self.path)
         _fsync_dir(self.path.parent)
 
     def abort(self) -> None:
-        """Discard the partial file."""
+        """Discard the partial shard."""
         try:
-            self._h5.close()
+            if self._h5.id.valid:
+                self._h5.close()
         finally:
             self.tmp.unlink(missing_ok=True)
 
 
-def read_shard_index(path: str | os.PathLike) -> tuple[dict, list[dict]]:
-    """The attributes and the interval records of a complete shard."""
-    with h5py.File(path, "r") as h5:
+def read_shard_index(path: str | os.PathLike | h5py.File) -> tuple[dict, list[dict]]:
+    """The attributes and the interval records of a complete shard (a path, or a file open for reading)."""
+    with nullcontext(path) if isinstance(path, h5py.File) else h5py.File(path, "r") as h5:
         attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in h5.attrs.items()}
         records = json.loads(h5[_INDEX][()].decode() if isinstance(h5[_INDEX][()], bytes) else h5[_INDEX][()])
     return attrs, records

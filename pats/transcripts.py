@@ -28,6 +28,8 @@ _MAX_WORD_ARRAY_BYTES = 512 * 2**20
 _LONG_LABEL = re.compile(r"(?:(?:item|intervals|points)\s*(?:\[\s*\d*\s*\])?\s*:\s*)*([A-Za-z]+)\s*[=?]")
 # Characters no text transcript contains; their presence means binary or garbage bytes.
 _CONTROL = re.compile(r"[\x00-\x08\x0e-\x1f\x7f]")
+# A lone UTF-16 surrogate, possible through a JSON escape ("\ud800"): not Unicode text, and not writable as UTF-8.
+_SURROGATE = re.compile("[\ud800-\udfff]")
 # A quoted string (Praat doubles a quote inside one), a lone quote (an unterminated string), a
 # "!" comment, or any other run of non-space characters; the unrolled string loop keeps this linear.
 _TG_TOKEN = re.compile(r'"[^"]*(?:""[^"]*)*"|"|![^\n]*|[^\s"]+')
@@ -189,6 +191,8 @@ def _build(path: str, words: list[str], start: list[float], end: list[float],
     for k, w in enumerate(labels):
         if "\x00" in w:  # possible through a JSON escape; numpy would silently cut a trailing one
             _fail(path, f"{where[keep[k]]}: the word contains a NUL character")
+        if bad := _SURROGATE.search(w):
+            _fail(path, f"{where[keep[k]]}: the word contains a lone surrogate U+{ord(bad.group()):04X} (not valid Unicode)")
     longest = max(map(len, labels), default=0)
     if 4 * longest * len(labels) > _MAX_WORD_ARRAY_BYTES:
         _fail(path, f"labels too long for a word list (the longest has {longest} characters)")

@@ -12,4 +12,4 @@ if ! "$VENV/bin/python" -c "import torch" 2>/dev/null; then
   "${PIP[@]}" install -q --no-index --no-deps torch==2.13.0 2>/dev/null \
     || "${PIP[@]}" install -q torch==2.13.0 --index-url https://download.pytorch.org/whl/cpu
 fi
-"${PIP[@]}" install -q -e ".[test]"
+"${PIP[@]}" install -q -e ".[test,dask]"

@@ -5,6 +5,8 @@ from pathlib import Path
 
 import pytest
 
+from pats.validate import validate
+
 SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 
 
@@ -14,3 +16,9 @@ def shared_data() -> Path:
     if not SHARED_DATA.is_dir():
         pytest.skip(f"real test files not found at {SHARED_DATA} (a clone without ../shared has none)")
     return SHARED_DATA
+
+
+def assert_valid(corpus: Path) -> None:
+    """`pats validate` finds nothing wrong with a corpus a test made."""
+    problems = validate(corpus).problems
+    assert not problems, "\n".join(map(str, problems))

@@ -12,6 +12,8 @@ from pats.bench import REFERENCES, STYLE_METRICS, run_bench
 from pats.ingest import ingest
 from pats.synth import synthesize
 
+from conftest import assert_valid
+
 SPEAKERS = ["corden", "lec_cosmic"]
 TINY = dict(speakers=SPEAKERS, preset="cpu", batch_size=8, eval_every=5, classifier_steps=20,
             model_settings={"scale": 0.0625}, classifier_settings={"scale": 0.0625})
@@ -22,6 +24,7 @@ def corpus(tmp_path_factory):
     root = tmp_path_factory.mktemp("bench")
     synthesize(root / "raw", speakers=2, minutes=2, seed=0)
     ingest(root / "raw", root / "corpus", jobs=1)
+    assert_valid(root / "corpus")
     return root / "corpus"
 
 

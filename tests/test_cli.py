@@ -6,7 +6,7 @@ from cli.main import main
 import rawcorpus as rc
 
 
-@pytest.mark.parametrize("command", [[], ["ingest"], ["info"], ["synth"], ["split"], ["import"], ["export"], ["bench"], ["render"]])
+@pytest.mark.parametrize("command", [[], ["ingest"], ["info"], ["synth"], ["split"], ["import"], ["export"], ["bench"], ["render"], ["validate"]])
 def test_every_command_has_help_with_an_example(command):
     result = CliRunner().invoke(main, command + ["--help"])
     assert result.exit_code == 0 and "Example" in result.output and "pats " in result.output
@@ -21,6 +21,7 @@ def test_ingest_reports_bad_input_cleanly_and_strict_fails(tmp_path):
     rc.table(raw, [("i1", "s", "train", "0", "1.5", "v1"), ("i1", "s", "train", "0", "1.5", "v1")], {"v1": 30})
     ok = runner.invoke(main, ["ingest", str(raw), str(tmp_path / "c"), "-j", "1"])
     assert ok.exit_code == 0 and "intervals ingested: 1" in ok.output and "duplicate_id" in ok.output
+    assert runner.invoke(main, ["validate", str(tmp_path / "c")]).output.startswith("OK: 1 shards, 2 intervals")
     strict = runner.invoke(main, ["ingest", str(raw), str(tmp_path / "s"), "-j", "1", "--strict"])
     assert strict.exit_code == 1 and "is already used by row 0" in strict.output
     info = runner.invoke(main, ["info", str(tmp_path / "c")])

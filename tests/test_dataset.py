@@ -25,6 +25,8 @@ from pats.samplers import BalancedBatchSampler, DistributedWindowSampler
 from pats.speakers import PATS_SPEAKERS, speaker_id
 from pats.synth import synthesize
 
+from conftest import assert_valid
+
 
 # ------------------------------------------------------------------------------------------ sources
 
@@ -78,6 +80,7 @@ def synth(tmp_path_factory):
     synthesize(raw, speakers=3, minutes=3.0, seed=5)  # corden (both arms), lec_cosmic (right), ytch_prof (left)
     out = tmp_path_factory.mktemp("ds_corpus")
     ingest(raw, out, jobs=1)
+    assert_valid(out)
     return raw, out
 
 

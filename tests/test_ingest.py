@@ -11,6 +11,7 @@ from pats.corpus import CorpusError
 from pats.ingest import IngestError, ingest
 
 import rawcorpus as rc
+from conftest import assert_valid
 
 
 def _tree(path: Path) -> dict[str, bytes]:
@@ -55,6 +56,7 @@ def raw(tmp_path_factory):
 def corpus(raw, tmp_path_factory):
     out = tmp_path_factory.mktemp("out")
     summary = ingest(raw, out, jobs=1)
+    assert_valid(out)
     return out, summary
 
 
@@ -133,6 +135,7 @@ def test_rerun_resumes_and_stale_or_partial_files_are_replaced(raw, corpus, tmp_
     (copy / "shards" / ".00001.h5.partial").write_bytes(b"half-written")
     (copy / "manifest.csv").unlink()
     summary = ingest(raw, copy, jobs=1)
+    assert_valid(copy)
     assert summary.shards_written == 1 and summary.shards_reused == len(shards) - 1
     assert _tree(out) == _tree(copy)
 

@@ -9,6 +9,7 @@ import h5py
 from pats.ingest import ingest
 
 import rawcorpus as rc
+from conftest import assert_valid
 from test_ingest import _tree
 
 
@@ -38,3 +39,4 @@ def test_kill_during_ingest_then_resume_equals_an_uninterrupted_run(tmp_path):
     result = subprocess.run(cmd, capture_output=True, text=True, check=True)
     assert "already complete (resumed)" in result.stdout
     assert _tree(out) == _tree(reference)
+    assert_valid(out)

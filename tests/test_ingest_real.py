@@ -9,6 +9,8 @@ from pats import Corpus, alignment, transcripts
 from pats import skeleton as sk
 from pats.ingest import ingest
 
+from conftest import assert_valid
+
 TABLE = """interval_id,speaker,dataset,start_time,end_time,delta_time,video_fn,video_link
 a1,signer,train,2019-09-26 00:00:00.000000000,2019-09-26 00:00:03.500000000,3.5,du_wohn_wo.mp4,x
 a2,signer,dev,2019-09-26 00:00:03.500000000,2019-09-26 00:00:06.900000000,3.4,du_wohn_wo.mp4,x
@@ -32,6 +34,7 @@ def real_corpus(shared_data, tmp_path_factory):
     (raw / "videos.csv").write_text("video_fn,fps\ndu_wohn_wo.mp4,25\npsl session.mp4,30\n")
     out = tmp_path_factory.mktemp("corpus")
     summary = ingest(raw, out, jobs=1)
+    assert_valid(out)
     return raw, Corpus(out), summary
 
 

@@ -15,6 +15,8 @@ from pats.release import (
     read_missing, timestamp, unpickle_words, write_release,
 )
 
+from conftest import assert_valid
+
 REAL = "processed/noah/cmu0000033570.h5"
 IID = "cmu0000033570"
 FLOAT_KEYS = ("pose/data", "pose/normalize", "pose/confidence", "audio/log_mel_400", "audio/log_mel_512",
@@ -84,6 +86,7 @@ def imported(release_dir, tmp_path_factory):
     out = tmp_path_factory.mktemp("corpus")
     calls = []
     summary = import_release(release_dir[0], out, progress=lambda d, t: calls.append((d, t)))
+    assert_valid(out)
     return out, Corpus(out), summary, calls
 
 
@@ -308,6 +311,7 @@ def test_export_of_a_release_keeps_its_float64_values(release_dir, tmp_path, sha
 
 def test_round_trip_of_the_export_reimports_identically(exported, imported, tmp_path):
     again = import_release(exported[0], tmp_path / "c2")
+    assert_valid(tmp_path / "c2")
     a, b = imported[1], Corpus(tmp_path / "c2")
     # the two partial intervals were listed in missing_intervals.h5, so a reader of the export skips them
     assert again.ok == 2 and again.partial == 0 and again.rejected == 2
@@ -336,6 +340,7 @@ def test_export_of_an_ingested_corpus(tmp_path):
     rc.table(raw, [("a1", "alice", "train", "0.0", "2.0", "v1"), ("a2", "alice", "dev", "2.0", "4.0", "v1"),
                    ("b1", "bob", "test", "0.0", "3.0", "v2")], {"v1": 30, "v2": 30})
     ingest(raw, tmp_path / "corpus", jobs=1)
+    assert_valid(tmp_path / "corpus")
     corpus = Corpus(tmp_path / "corpus")
     out = tmp_path / "export"
     summary = write_release(corpus, out)

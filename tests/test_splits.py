@@ -8,6 +8,7 @@ from pats.ingest import ingest
 from pats.splits import SplitError, by_ratio, split
 
 import rawcorpus as rc
+from conftest import assert_valid
 
 
 @pytest.fixture(scope="module")
@@ -21,6 +22,7 @@ def corpus_dir(tmp_path_factory):
     rc.table(raw, rows, {f"v{v}": 30 for v in range(8)})
     out = tmp_path_factory.mktemp("corpus")
     ingest(raw, out, jobs=1)
+    assert_valid(out)
     return raw, out
 
 
@@ -72,6 +74,7 @@ def test_reingest_keeps_the_split(corpus_dir, tmp_path):
     before = split(path, by="ratio", seed=3).manifest["split"].tolist()
     digest = Corpus(path).info["split"]["digest"]
     ingest(raw, path, jobs=1)
+    assert_valid(path)
     after = Corpus(path)
     assert after.manifest["split"].tolist() == before
     assert after.info["split"]["by"] == "ratio" and after.info["split"]["digest"] == digest

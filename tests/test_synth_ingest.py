@@ -11,6 +11,8 @@ from pats import skeleton as sk
 from pats.ingest import ingest
 from pats.synth import synthesize
 
+from conftest import assert_valid
+
 
 @pytest.fixture(scope="module")
 def corpus(tmp_path_factory):
@@ -18,6 +20,7 @@ def corpus(tmp_path_factory):
     synthesize(raw, speakers=8, minutes=6.0, seed=3, faults=True)
     out = tmp_path_factory.mktemp("synth_corpus")
     ingest(raw, out, jobs=2)
+    assert_valid(out)
     styles = json.loads((raw / "truth/styles.json").read_text())["speakers"]
     return raw, Corpus(out), styles
 

@@ -3,16 +3,20 @@
 Per-frame 240-d features of the raw (not z-normalised) ``pose/normalize`` with the Mix-StAGE joints dropped:
 pose (96) + velocity (96, first frame of a window 0) + per-joint speed (48). ``MiniBatchKMeans(M)`` with one
 pass of ``partial_fit`` over the training windows (hop 5) in loader order, 32 windows per call, pooled over
-the speaker set. Cached in ``<corpus>/kmeans/<speakers joined by _>.h5`` under
-``centers/<M>_pose_velocity_speed_0_7_8_9_pose_normalize`` (the official key). The same cached centres give
-the per-frame labels for L_mix and, with M = 8, the mode-classification F1 clusters.
+the speaker set. Cached in ``<corpus>/kmeans/<speakers joined by _>.h5`` (a digest of the set where that is
+no safe file name) under ``centers/<M>_pose_velocity_speed_0_7_8_9_pose_normalize`` (the official key). The
+same cached centres give the per-frame labels for L_mix and, with M = 8, the mode-classification F1 clusters.
 """
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 from pathlib import Path
 
 import numpy as np
+
+from ..names import unsafe
 
 FEATS = ("pose", "velocity", "speed")
 POSE_KEY = "pose/normalize"
@@ -35,7 +39,11 @@ def key(M: int, mask=(0, 7, 8, 9), pose_key: str = POSE_KEY) -> str:
 
 
 def cache_file(root, speakers) -> Path:
-    name = "_".join(str(s) for s in speakers).replace("|", "-").replace(os.sep, "-")
+    """The k-means cache of a speaker set: `kmeans/<speakers joined by _>.h5`, a digest where that is no safe name."""
+    name = "_".join(str(s) for s in speakers).replace("|", "-")
+    if unsafe(name):  # too long (many speakers), or a speaker that is no file name: name the set by its digest
+        digest = hashlib.sha256(json.dumps([str(s) for s in speakers]).encode()).hexdigest()[:16]
+        name = f"{len(speakers)}_speakers_{digest}"
     return Path(root) / "kmeans" / f"{name}.h5"
 
 
