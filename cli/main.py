@@ -206,11 +206,40 @@ def export(corpus: str, out: str, layout: str, speakers: str) -> None:
     click.echo("\n".join(summary.lines()))
 
 
+class _TrainBar:
+    """Progress of bench training: one bar with an ETA per trained run; dev scores and skips as lines."""
+
+    def __init__(self):
+        self.run, self.bar = None, _Bar("")
+
+    def __call__(self, event: dict) -> None:
+        kind = event["event"]
+        if kind == "step":
+            if event["run"] != self.run:
+                self.bar.close()
+                self.run, self.bar = event["run"], _Bar(f"train {event['run']}")
+            self.bar(event["step"], event["steps"])
+        elif kind == "eval" and event["dev"] is not None:
+            click.echo(f"  {event['run']}: step {event['step']}, dev {event['dev']:.4f}", err=True)
+        elif kind == "skipped":
+            click.echo(f"warning: {event['message']}", err=True)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+MODEL_NAMES = ["mixstage", "stage", "cmixgan", "s2g", "munit"]
+
+
 @main.command()
-@click.option("--model", "model_name", type=click.Choice(["mixstage", "stage", "cmixgan", "s2g", "munit"]),
-              default="mixstage", show_default=True, help="The model to train and score.")
+@click.option("--model", "model_name", type=click.Choice(MODEL_NAMES), default="mixstage", show_default=True,
+              help="The model to train and score.")
+@click.option("--suite", type=click.Choice(["table1", "table2"]), default=None,
+              help="Run a paper grid instead: table1 (2, 4, 8 speakers; all five models) or table2 (those sets "
+                   "and the four attribute pairs; MUNIT, StAGE, Mix-StAGE).")
+@click.option("--models", default=None, help="With --suite: comma-separated models [the table's own].")
 @click.option("--corpus", type=click.Path(exists=True, file_okay=False), required=True, help="An ingested corpus.")
-@click.option("--speakers", required=True, help="Comma-separated speaker set, e.g. corden,lec_cosmic.")
+@click.option("--speakers", default=None, help="Comma-separated speaker set, e.g. corden,lec_cosmic (not with --suite).")
 @click.option("--preset", type=click.Choice(["cpu", "paper"]), default="cpu", show_default=True,
               help="cpu: every width scaled down together; paper: the published widths.")
 @click.option("--seeds", default="0", show_default=True, help="Comma-separated training seeds.")
@@ -218,33 +247,57 @@ def export(corpus: str, out: str, layout: str, speakers: str) -> None:
 @click.option("--device", default="cpu", show_default=True, help="cpu or cuda.")
 @click.option("--batch-size", type=click.IntRange(min=1), default=16, show_default=True)
 @click.option("--eval-every", type=click.IntRange(min=1), default=None, help="Dev evaluation interval [steps/10].")
+@click.option("--select", type=click.Choice(["l1", "pck"]), default="l1", show_default=True,
+              help="Model selection on dev: lowest L1 or highest PCK.")
+@click.option("--lr", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="Learning rate of every optimiser [the model's own: 1e-4, the paper's, for 60k steps].")
 @click.option("--out", type=click.Path(file_okay=False), default="bench", show_default=True,
               help="Run folder: checkpoints, results.json, results.csv, table.md. Re-running resumes.")
-def bench(model_name: str, corpus: str, speakers: str, preset: str, seeds: str, steps: int, device: str,
-          batch_size: int, eval_every: int | None, out: str) -> None:
+def bench(model_name: str, suite: str | None, models: str | None, corpus: str, speakers: str | None, preset: str,
+          seeds: str, steps: int, device: str, batch_size: int, eval_every: int | None, select: str,
+          lr: float | None, out: str) -> None:
     """Train, select on dev, and score a model with PCK, mode F1 and (for multi-speaker models) the
     inception score of style transfer, beside the mean-pose and random-window references.
 
     \b
-    Example:
+    Examples:
       pats bench --model mixstage --corpus corpus/ --speakers corden,lec_cosmic --steps 500 --out runs/ms
+      pats bench --suite table1 --corpus corpus/ --steps 1500 --lr 1e-3 --select pck --out runs/tables
     """
-    from pats.bench import run_bench
+    from pats import distributed
+    from pats.bench import run_bench, run_suite
 
-    def report(event: dict) -> None:
-        if event["event"] == "eval":
-            click.echo(f"  {event['run']}: step {event['step']}, dev {event['dev']:.4f}", err=True)
-        elif event["event"] == "seed_done":
-            click.echo(f"seed {event['seed']} done", err=True)
-
+    if suite is None and not speakers:
+        raise click.UsageError("give --speakers (or --suite)")
+    if suite is not None and speakers:
+        raise click.UsageError("--speakers and --suite exclude each other: a suite has its own speaker sets")
     try:
-        run_bench(corpus, model=model_name, speakers=_names(speakers), preset=preset,
-                  seeds=tuple(int(x) for x in seeds.split(",")), steps=steps, device=device, out=out,
-                  batch_size=batch_size, eval_every=eval_every, progress=report)
+        seed_list = tuple(int(x) for x in seeds.split(","))
+    except ValueError:
+        raise click.BadParameter(f"not a comma-separated list of integers: {seeds!r}", param_hint="--seeds")
+    common = dict(preset=preset, seeds=seed_list, steps=steps, device=device, out=out, batch_size=batch_size,
+                  eval_every=eval_every, select=select, model_settings={} if lr is None else {"lr": lr})
+    report = None
+    try:
+        common["device"] = distributed.init_from_env(device)  # under torchrun: data-parallel, one device a rank
+        main_rank = distributed.is_main()  # only rank 0 reports, evaluates and writes
+        report = _TrainBar() if main_rank else None
+        if suite is None:
+            run_bench(corpus, model=model_name, speakers=_names(speakers), progress=report, **common)
+            table = Path(out) / "table.md"
+        else:
+            run_suite(corpus, suite, models=_names(models), progress=report, **common)
+            table = Path(out) / f"{suite}.md"
     except (ValueError, RuntimeError, OSError) as exc:
         raise click.ClickException(str(exc)) from None
-    click.echo((Path(out) / "table.md").read_text(encoding="utf-8"))
-    click.echo(f"results: {out}/results.json, {out}/results.csv, {out}/table.md")
+    finally:
+        distributed.cleanup()
+        if report is not None:
+            report.close()
+    if not main_rank:
+        return
+    click.echo(table.read_text(encoding="utf-8"))
+    click.echo(f"results: {table}" + ("" if suite else f", {out}/results.json, {out}/results.csv"))
 
 
 @main.command()

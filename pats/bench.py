@@ -18,10 +18,12 @@ single-speaker models ``s2g`` and ``cmixgan``, which get one model per speaker):
   best weights are kept in ``best.pt/json`` (pats.models.checkpoint).
 * **Resume**: at every evaluation ``last.pt/json`` (weights, buffers, the model RNG), ``last_opt.pt`` (the
   optimiser and LR-scheduler state dicts, a plain dict read with ``torch.load(weights_only=True)``) and
-  ``state.json`` (step, best score/step, history) are written. Re-running with the same ``out`` continues
-  from the last checkpoint; since the data order is a function of (seed, step) and every piece of state is
-  restored, an interrupted run ends identical to an uninterrupted one (tested). A larger ``steps`` extends a
-  finished run.
+  ``state.json`` (step, best score/step, history, ``losses``: every step's logged losses) are written.
+  Re-running with the same ``out`` continues from the last checkpoint; since the data order is a function of
+  (seed, step) and every piece of state is restored, an interrupted run ends identical to an uninterrupted
+  one (tested). A larger ``steps`` extends a finished run.
+* **Distributed** (``torchrun``, :mod:`pats.distributed`): every rank takes batch_size / world windows of
+  each global batch, gradients are averaged over the ranks; rank 0 alone evaluates and writes.
 * **Evaluation** on the test split, non-overlapping 64-frame windows: style preservation (own style) per
   speaker and pooled over all test windows (as the paper's "Mean" rows): ``pck_0.1``, ``pck_0.2``, ``pck``
   (clean definitions, shoulder-normalised pixels after un-normalising, root-relative, 48 kept joints),
@@ -35,8 +37,9 @@ single-speaker models ``s2g`` and ``cmixgan``, which get one model per speaker):
 * **Classifier**: ``build("classifier", preset, n_speakers=len(speakers))`` trained ``classifier_steps``
   on the same train windows (the run's speaker set and statistics: a "subset" IS, not the paper's
   25-speaker one), once per ``out`` (``out/classifier/``), its path and the sha256 of its ``.pt`` recorded.
-* **References**, scored like a model: ``mean_pose`` (the mean training window pose, every frame) and
-  ``random_window`` (for each test window a random training window of the same speaker, rng = seed).
+* **References**, scored like a model: ``mean_pose`` (each speaker's mean training pose, every frame),
+  ``pooled_mean_pose`` (the mean training pose over all the set's speakers) and ``random_window`` (for
+  each test window a random training window of the same speaker, rng = seed).
 
 Outputs: ``out/results.json`` (``schema``, ``config``, ``provenance``, ``runs``, ``summary``),
 ``out/results.csv`` (columns model, seed, speaker, metric, value; speaker ``pooled`` for the pooled rows,
@@ -56,12 +59,15 @@ import torch
 
 from . import __version__
 from . import metrics as pm
+from . import distributed
+from . import tables
+from .names import safe_component
 from . import skeleton as sk
 
 POSE = "pose/normalize"
 AUDIO = "audio/log_mel_400"
 SINGLE_SPEAKER = ("s2g", "cmixgan")
-REFERENCES = ("mean_pose", "random_window")
+REFERENCES = tables.REFERENCES
 STYLE_METRICS = ("pck_0.1", "pck_0.2", "pck", "l1", "velocity_l1", "diversity", "f1")
 SCHEMA = "pats.bench/1"
 _KEEP = sk.feature_columns(pm.KEPT_JOINTS)  # the 96 columns kept by drop_joints="mixstage", in order
@@ -137,6 +143,17 @@ def score(data, pred_z, gt_z, mean_px104) -> dict:
     return {k: float(out[k]) for k in STYLE_METRICS}
 
 
+def _intervals(data, pred, gt) -> dict:
+    """Per test interval: its speaker, the sum of per-frame PCK over its windows' frames and the frame count
+    (what the paired bootstrap resamples; ``sum(pck_sum) / sum(frames)`` is the pooled PCK)."""
+    table = data.splits["test"].window_table()
+    frame_pck = pm.pck_frames(_to104(data.pixels(pred)), _to104(data.pixels(gt))).sum(-1)
+    ids, first, inv = np.unique(table["interval_id"].to_numpy(str), return_index=True, return_inverse=True)
+    return {"id": ids.tolist(), "speaker": table["speaker"].to_numpy()[first].tolist(),
+            "pck_sum": np.bincount(inv, weights=frame_pck).tolist(),
+            "frames": (np.bincount(inv) * gt.shape[1]).tolist()}
+
+
 def _score_all(data, pred, test) -> dict:
     """Per speaker and pooled, from predictions aligned with the test windows."""
     mean_px = _to104(data.pixels(data.windows("train")[POSE].numpy().mean((0, 1))))
@@ -147,7 +164,7 @@ def _score_all(data, pred, test) -> dict:
         m = style == i
         if m.any():
             per[spk] = score(data, pred[m], gt[m], mean_px)
-    return {"per_speaker": per, "pooled": score(data, pred, gt, mean_px)}
+    return {"per_speaker": per, "pooled": score(data, pred, gt, mean_px), "intervals": _intervals(data, pred, gt)}
 
 
 # ------------------------------------------------------------------------------------------ training
@@ -222,14 +239,17 @@ def train_run(build_model, data, run_speakers, run_dir, seed, steps, eval_every,
     else:
         train = data.train
     bs = data.batch_size
-    sampler = BalancedBatchSampler(train, bs, seed=seed)
+    sampler = BalancedBatchSampler(train, bs, seed=seed, num_replicas=distributed.world_size(),
+                                   rank=distributed.rank())
     per_epoch = len(sampler)
     model, state = _load_state(run_dir, device)
     if model is None:
         model = build_model()
         state = {"step": 0, "best": None, "best_step": None, "history": []}
     M = int(model.config.get("M", 1) or 1)
-    pri = data.priors(M) if M > 1 and model.name in ("mixstage", "cmixgan") else None
+    with distributed.main_first():  # rank 0 fits and caches the k-means priors
+        pri = data.priors(M) if M > 1 and model.name in ("mixstage", "cmixgan") else None
+    train_step = distributed.replicate(model, bs)
     # style for dev/test: the run's own index of the speaker (0 for single-speaker runs)
     idx = {data.speakers.index(s): j for j, s in enumerate(run_speakers)}
 
@@ -250,12 +270,15 @@ def train_run(build_model, data, run_speakers, run_dir, seed, steps, eval_every,
         if pri is not None:
             b["cluster"] = torch.from_numpy(pri.labels(data.pixels(b[POSE].numpy())))
         _seed_step(seed, step)
-        logs = model.train_step(b)
+        logs = train_step(b)
         step += 1
+        state.setdefault("losses", []).append({"step": step, **logs})
+        if progress:
+            progress({"event": "step", "run": label, "step": step, "steps": steps})
         if step % per_epoch == 0:
             model.end_epoch()
             batches = None
-        if step % eval_every == 0 or step == steps:
+        if (step % eval_every == 0 or step == steps) and distributed.is_main():
             dev = _dev_score(model, data, run_speakers, style_of, select)
             state["history"].append({"step": step, "dev": dev})
             if dev is not None and (state["best"] is None or dev < state["best"]):
@@ -267,6 +290,7 @@ def train_run(build_model, data, run_speakers, run_dir, seed, steps, eval_every,
                 progress({"event": "eval", "run": label, "step": step, "dev": dev,
                           "loss_rec": logs.get("loss_rec")})
     elapsed = time.perf_counter() - t0
+    distributed.barrier()  # rank 0 has written best and last
     best_path = run_dir / ("best" if (run_dir / "best.json").is_file() else "last")
     best = checkpoint.load(best_path, device=device)
     info = {"best_step": state["best_step"], "best_dev": state["best"], "select": select,
@@ -277,11 +301,11 @@ def train_run(build_model, data, run_speakers, run_dir, seed, steps, eval_every,
 
 # -------------------------------------------------------------------------------------- classifier
 
-def train_classifier(data, out, preset, steps, seed=0, device="cpu", **settings):
-    """Train (once per out) the speaker classifier for the inception score; returns (model, info)."""
+def train_classifier(data, cdir, preset, steps, seed=0, device="cpu", **settings):
+    """Train (once per folder ``cdir``) the speaker classifier for the inception score; returns (model, info)."""
     from .models import build, checkpoint
     from .samplers import BalancedBatchSampler
-    cdir = Path(out) / "classifier"
+    cdir = Path(cdir)
     path = cdir / "classifier"
     meta = cdir / "info.json"
     if meta.is_file() and path.with_suffix(".pt").is_file():
@@ -345,35 +369,17 @@ def _references(data, seed):
     test = data.windows("test")
     train = data.windows("train")
     n, T = test[POSE].shape[:2]
-    mean = train[POSE].numpy().mean((0, 1))
-    out = {"mean_pose": np.broadcast_to(mean, (n, T, mean.shape[-1])).copy()}
+    tr_pose, tr_style, te_style = train[POSE].numpy(), train["style"].numpy(), test["style"].numpy()
+    # each speaker's own mean pose: a model is told the speaker, so a pooled mean would be a straw man
+    means = {int(s): tr_pose[tr_style == s].mean((0, 1)) for s in np.unique(te_style)}
+    out = {"mean_pose": np.stack([np.broadcast_to(means[int(s)], (T, tr_pose.shape[-1])) for s in te_style]),
+           "pooled_mean_pose": np.broadcast_to(tr_pose.mean((0, 1)), (n, T, tr_pose.shape[-1])).copy()}
     rng = np.random.default_rng(seed)
-    tr_style = train["style"].numpy()
     pick = np.empty(n, dtype=np.int64)
-    for k, s in enumerate(test["style"].numpy()):
+    for k, s in enumerate(te_style):
         pick[k] = rng.choice(np.flatnonzero(tr_style == s))
-    out["random_window"] = train[POSE].numpy()[pick]
+    out["random_window"] = tr_pose[pick]
     return out
-
-
-def _fmt(ms):
-    m, s = ms
-    return f"{m:.2f}" if not np.isfinite(s) else f"{m:.2f} ± {s:.2f}"
-
-
-def _table(summary, speakers, label):
-    cols = speakers + ["pooled"]
-    head = "| model | " + " | ".join(f"{c} PCK | {c} F1" for c in cols) + " |"
-    lines = [f"Style preservation, {len(speakers)} speakers ({label}); mean ± std over seeds; "
-             "'pooled' = all test frames (the paper's Mean rows).", "", head,
-             "|---|" + "---|---|" * len(cols)]
-    for name, s in summary.items():
-        cells = []
-        for c in cols:
-            d = s["pooled"] if c == "pooled" else s["per_speaker"].get(c, {})
-            cells += [_fmt(d["pck"]) if "pck" in d else "—", _fmt(d["f1"]) if "f1" in d else "—"]
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
 
 
 def _summarise(per_seed: dict) -> dict:
@@ -399,10 +405,13 @@ def _nan_to_none(x):
 
 def run_bench(corpus, model="mixstage", speakers=None, preset="cpu", seeds=(0,), steps=1000, device="cpu",
               out="bench", batch_size=16, eval_every=None, progress=None, select="l1", classifier_steps=300,
-              model_settings=None, classifier_settings=None) -> dict:
+              model_settings=None, classifier_settings=None, classifier_dir=None) -> dict:
     """Train ``model`` for ``steps`` iterations per seed (one model per speaker for s2g/cmixgan), select on
     dev, evaluate on test against the two trivial references, and write results.json / results.csv /
-    table.md into ``out``. Re-running with the same ``out`` resumes. Returns the results dict."""
+    table.md into ``out``. Re-running with the same ``out`` resumes. ``classifier_dir`` (default
+    ``out/classifier``) lets runs on one speaker set share their inception-score classifier. Returns the
+    results dict; under torchrun (:mod:`pats.distributed`) rank 0 evaluates and writes, the other ranks only
+    train and return ``{}``."""
     from .corpus import Corpus, split_digest
     from .models import build
     from . import shards
@@ -410,7 +419,8 @@ def run_bench(corpus, model="mixstage", speakers=None, preset="cpu", seeds=(0,),
     corpus = corpus if isinstance(corpus, Corpus) else Corpus(corpus)
     if not speakers:
         raise ValueError("speakers: give the speaker set (a list of names)")
-    speakers = list(speakers)
+    speakers = [safe_component(str(s), "speaker") for s in speakers]  # they name run folders
+    safe_component(model, "model")
     if select not in ("l1", "pck"):
         raise ValueError(f"select: 'l1' or 'pck', not {select!r}")
     out = Path(out)
@@ -419,6 +429,8 @@ def run_bench(corpus, model="mixstage", speakers=None, preset="cpu", seeds=(0,),
     model_settings = dict(model_settings or {})
     classifier_settings = dict(classifier_settings or {})
     dev = None if device == "cpu" else device
+    main = distributed.is_main()  # under torchrun the other ranks only train
+    progress = progress if main else None
     config = {"corpus": str(corpus.path), "model": model, "speakers": speakers, "preset": preset,
               "seeds": [int(s) for s in seeds], "steps": int(steps), "device": str(device),
               "batch_size": int(batch_size), "eval_every": eval_every, "select": select,
@@ -431,9 +443,10 @@ def run_bench(corpus, model="mixstage", speakers=None, preset="cpu", seeds=(0,),
     timings["data_seconds"] = time.perf_counter() - t
     multi = model not in SINGLE_SPEAKER and len(speakers) > 1
     clf, clf_info = None, None
-    if multi:
+    if multi and main:
         t = time.perf_counter()
-        clf, clf_info = train_classifier(data, out, preset, classifier_steps, seed=0, device=dev,
+        clf, clf_info = train_classifier(data, classifier_dir or out / "classifier", preset, classifier_steps,
+                                         seed=0, device=dev,
                                          **classifier_settings)
         timings["classifier_seconds"] = time.perf_counter() - t
     test = data.windows("test")
@@ -455,6 +468,8 @@ def run_bench(corpus, model="mixstage", speakers=None, preset="cpu", seeds=(0,),
                 if m.any():
                     pred[m] = _generate(best, test[AUDIO][m], style_of(test["style"][m]))
                 sel[spk] = info
+            if not main:
+                continue
             res = _score_all(data, pred, test)
             res["selection"] = sel
         else:
@@ -463,6 +478,8 @@ def run_bench(corpus, model="mixstage", speakers=None, preset="cpu", seeds=(0,),
                              **model_settings)
             best, info, style_of = train_run(mk, data, speakers, sdir / model, seed, steps, eval_every, dev,
                                              select, progress, model)
+            if not main:
+                continue
             pred = _generate(best, test[AUDIO], style_of(test["style"]))
             res = _score_all(data, pred, test)
             res["selection"] = info
@@ -474,6 +491,8 @@ def run_bench(corpus, model="mixstage", speakers=None, preset="cpu", seeds=(0,),
             runs[name][f"seed{seed}"] = _score_all(data, ref, test)
         if progress:
             progress({"event": "seed_done", "seed": seed, "pooled": res["pooled"]})
+    if not main:
+        return {}
     summary = {name: _summarise(r) for name, r in runs.items()}
     timings["total_seconds"] = time.perf_counter() - t_start
     manifest = corpus.path / shards.MANIFEST
@@ -483,7 +502,7 @@ def run_bench(corpus, model="mixstage", speakers=None, preset="cpu", seeds=(0,),
         "split_digest": info_split or split_digest(corpus.manifest),
         "split_digest_source": "corpus.info" if info_split else "computed (pats.corpus.split_digest)",
         "pats_version": __version__, "torch_version": torch.__version__, "seeds": config["seeds"],
-        "classifier": clf_info, "timings": timings,
+        "classifier": clf_info, "timings": timings, "world_size": distributed.world_size(),
         "windows": {"train": len(data.train), "dev": len(data.splits["dev"]), "test": len(data.splits["test"])},
     }
     results = _nan_to_none({"schema": SCHEMA, "config": config, "provenance": provenance, "runs": runs,
@@ -503,11 +522,56 @@ def run_bench(corpus, model="mixstage", speakers=None, preset="cpu", seeds=(0,),
                         w.writerow([name, s, pair, k, repr(float(v))])
                 for k, v in (res.get("transfer") or {}).get("pooled", {}).items():
                     w.writerow([name, s, "transfer_pooled", k, repr(float(v))])
-    (out / "table.md").write_text(_table(summary, speakers, f"{model}, preset {preset}, {steps} steps"))
+    (out / "table.md").write_text(tables.run_table(summary, speakers, f"{model}, preset {preset}, {steps} steps",
+                                                        runs))
     return results
 
 
-__all__ = ["run_bench", "score", "train_classifier", "train_run", "sha256_file", "REFERENCES", "STYLE_METRICS"]
+def corpus_speakers(corpus) -> list[str]:
+    """The speakers of a corpus with at least one complete interval, sorted."""
+    m = corpus.manifest
+    return sorted(m.loc[m["status"] != "rejected", "speaker"].astype(str).unique())
+
+
+def run_suite(corpus, suite="table1", models=None, out="bench", progress=None, **settings) -> dict:
+    """Run one of the paper's grids (``pats.suites``: ``table1`` or ``table2``) with :func:`run_bench`, one run
+    folder per (speaker set, model) under ``out/<set>/<model>/`` (the runs of a set share
+    ``out/<set>/classifier``), and write ``out/<suite>.md`` (the paper's layout, its numbers beside ours) and
+    ``out/suite.json``. Speaker sets the corpus lacks are skipped with a message (``progress`` event
+    ``skipped``, and listed in the table file); ``ValueError`` when none can run. ``settings`` go to
+    run_bench (preset, seeds, steps, ...). Re-running resumes every run."""
+    from . import suites
+    from .corpus import Corpus
+    corpus = corpus if isinstance(corpus, Corpus) else Corpus(corpus)
+    entries, skipped = suites.plan(suite, corpus_speakers(corpus))
+    for message in skipped:
+        if progress:
+            progress({"event": "skipped", "message": message})
+    if not entries:
+        raise ValueError(f"{corpus.path}: no speaker set of {suite} can run: " + "; ".join(skipped))
+    models = list(models or suites.SUITE_MODELS[suite])
+    out = Path(out)
+    results: dict = {}
+    for entry in entries:
+        for name in models:
+            results.setdefault(entry.key, {})[name] = run_bench(
+                corpus, model=name, speakers=list(entry.speakers), out=out / entry.key / name, progress=progress,
+                classifier_dir=out / entry.key / "classifier", **settings)
+    if not distributed.is_main():
+        return {}
+    render = tables.table1 if suite == "table1" else tables.table2
+    text = render(results, entries, models)
+    if skipped:
+        text += "\nNot run:\n\n" + "\n".join(f"- {m}" for m in skipped) + "\n"
+    (out / f"{suite}.md").write_text(text, encoding="utf-8")
+    summary = {"schema": "pats.suite/1", "suite": suite, "models": models, "skipped": skipped,
+               "entries": [{"label": e.label, "key": e.key, "speakers": list(e.speakers),
+                            "runs": {m: str(out / e.key / m) for m in models}} for e in entries]}
+    (out / "suite.json").write_text(json.dumps(summary, indent=1), encoding="utf-8")
+    return {**summary, "table": text, "results": results}
+
+
+__all__ = ["run_bench", "run_suite", "corpus_speakers", "score", "train_classifier", "train_run", "sha256_file", "REFERENCES", "STYLE_METRICS"]
 
 
 # ------------------------------------------------------------------------------------------ pictures
@@ -525,7 +589,8 @@ def render_run(run_dir, out=None, corpus=None, windows: int = 4, seed: int = 0, 
     run_dir = Path(run_dir)
     results = json.loads((run_dir / "results.json").read_text(encoding="utf-8"))
     cfg = results["config"]
-    name, speakers = cfg["model"], list(cfg["speakers"])
+    name = safe_component(cfg["model"], "model")  # results.json is input here: its names become file names
+    speakers = [safe_component(str(s), "speaker") for s in cfg["speakers"]]
     out = Path(out) if out is not None else run_dir / "render"
     data = _Data(Corpus(corpus or cfg["corpus"]), speakers, cfg["batch_size"])
     test = data.windows("test")

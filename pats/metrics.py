@@ -51,8 +51,8 @@ def _joints(joints) -> np.ndarray:
 
 # --------------------------------------------------------------------------------------------------- PCK
 
-def _pck_hits(pred: np.ndarray, gt: np.ndarray, alphas, joints: np.ndarray, mixstage: bool) -> np.ndarray:
-    """Per alpha, the mean hit rate over frames and ``joints`` of one call: (len(alphas),)."""
+def _pck_frame_hits(pred: np.ndarray, gt: np.ndarray, alphas, joints: np.ndarray, mixstage: bool) -> np.ndarray:
+    """Per alpha and frame, the hit rate over ``joints``: (len(alphas), frames)."""
     p, g = _xy(pred), _xy(gt)
     d = np.sqrt(((p[:, :, joints] - g[:, :, joints]) ** 2).sum(1))  # (frames, J)
     box = g if mixstage else g[:, :, joints]  # official: the GT box over all 52 joints, neck at (0, 0)
@@ -60,8 +60,27 @@ def _pck_hits(pred: np.ndarray, gt: np.ndarray, alphas, joints: np.ndarray, mixs
     out = []
     for a in alphas:
         thr = (a * size)[:, None]
-        out.append((d < thr if mixstage else d <= thr).mean())
+        out.append((d < thr if mixstage else d <= thr).mean(1))
     return np.asarray(out)
+
+
+def _pck_hits(pred: np.ndarray, gt: np.ndarray, alphas, joints: np.ndarray, mixstage: bool) -> np.ndarray:
+    """Per alpha, the mean hit rate over frames and ``joints`` of one call: (len(alphas),)."""
+    return _pck_frame_hits(pred, gt, alphas, joints, mixstage).mean(1)
+
+
+def pck_frames(pred, gt, alpha=(0.1, 0.2), joints=None, compat=None) -> np.ndarray:
+    """Per-frame PCK (the mean over ``alpha`` of the frame's hit rate over ``joints``), shape ``pred.shape[:-1]``.
+
+    The mean of the result is ``pck(pred, gt, ...)["pck"]`` (clean definition); per-interval sums of it feed
+    :func:`paired_bootstrap`."""
+    p, g = _pose(pred, "pred"), _pose(gt, "gt")
+    if p.shape != g.shape:
+        raise ValueError(f"pred {p.shape} and gt {g.shape} differ")
+    alphas = (alpha,) if np.isscalar(alpha) else tuple(alpha)
+    hits = _pck_frame_hits(p.reshape(-1, sk.N_FEATURES), g.reshape(-1, sk.N_FEATURES), alphas, _joints(joints),
+                           _compat(compat))
+    return hits.mean(0).reshape(p.shape[:-1])
 
 
 def pck(pred, gt, alpha=(0.1, 0.2), joints=None, compat=None, batch_size=None) -> dict:
@@ -325,4 +344,4 @@ def mean_std(values, ddof: int = 1):
 
 
 __all__ = ["KEPT_JOINTS", "Bootstrap", "classifier_probs", "diversity", "fid", "inception_score", "l1",
-           "mean_std", "mode_f1", "mode_labels", "paired_bootstrap", "pck", "velocity_l1"]
+           "mean_std", "mode_f1", "mode_labels", "paired_bootstrap", "pck", "pck_frames", "velocity_l1"]

@@ -12,7 +12,11 @@
   pass over the sampler otherwise moves to the next epoch. A requested speaker with no window is an
   error naming it; a speaker with fewer windows than its per-batch share (ceil(batch_size / S)) gets a
   warning: its windows then repeat within a batch. The original `AlternateClassSampler` drew with
-  replacement and was balanced only when S divides the batch size.
+  replacement and was balanced only when S divides the batch size. Rank-aware: with
+  `num_replicas=W, rank=r` every rank draws the same global batches (the seed, not the rank, decides them)
+  and yields its share, the global batch's positions r, r + W, r + 2W, ...: the ranks' shares are disjoint
+  and together are exactly the batch one process draws (balanced globally; per rank the speaker counts are
+  random, as the batch is shuffled).
 * `DistributedWindowSampler(dataset, num_replicas, rank, shuffle=True, seed=0)`: rank r takes every
   num_replicas-th window of one permutation (seeded by seed + epoch, shared by every rank), starting at
   r. The ranks' windows are disjoint and cover every window; nothing is dropped or repeated, so the ranks
@@ -35,12 +39,20 @@ def _split_name(dataset) -> str:
     return "every split" if split is None else f"split {split!r}"
 
 
+def _check_rank(num_replicas, rank) -> None:
+    if int(num_replicas) < 1 or not 0 <= int(rank) < int(num_replicas):
+        raise ValueError(f"need 0 <= rank < num_replicas, got rank {rank} of {num_replicas}")
+
+
 class BalancedBatchSampler(Sampler[list[int]]):
     """Batches of window indices holding the dataset's speakers as evenly as possible (module doc)."""
 
-    def __init__(self, dataset, batch_size: int, seed: int = 0, batches: int | None = None):
+    def __init__(self, dataset, batch_size: int, seed: int = 0, batches: int | None = None,
+                 num_replicas: int = 1, rank: int = 0):
         if int(batch_size) < 1:
             raise ValueError(f"batch_size must be at least 1, not {batch_size}")
+        _check_rank(num_replicas, rank)
+        self.num_replicas, self.rank = int(num_replicas), int(rank)
         self.batch_size = int(batch_size)
         self.seed = int(seed)
         self.speakers = list(dataset.speakers)
@@ -86,15 +98,14 @@ class BalancedBatchSampler(Sampler[list[int]]):
                     batch += orders[s][pos[s]:pos[s] + take].tolist()
                     pos[s] += take
                     need -= take
-            yield [int(i) for i in rng.permutation(batch)]
+            yield [int(i) for i in rng.permutation(batch)[self.rank::self.num_replicas]]
 
 
 class DistributedWindowSampler(Sampler[int]):
     """This rank's share of the windows: disjoint from the other ranks', all together covering every window."""
 
     def __init__(self, dataset, num_replicas: int, rank: int, shuffle: bool = True, seed: int = 0):
-        if int(num_replicas) < 1 or not 0 <= int(rank) < int(num_replicas):
-            raise ValueError(f"need 0 <= rank < num_replicas, got rank {rank} of {num_replicas}")
+        _check_rank(num_replicas, rank)
         self.n = len(dataset)
         self.num_replicas, self.rank = int(num_replicas), int(rank)
         self.shuffle, self.seed = bool(shuffle), int(seed)

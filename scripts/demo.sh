@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Set up .venv, then run the main job end to end on a generated corpus:
-# synthesise a raw corpus, ingest it into shards, take the predefined split, and print a summary.
+# Set up .venv, then run the main job end to end on a generated corpus: synthesise a raw corpus, ingest it
+# into shards, take the predefined split, train and score Mix-StAGE (cpu preset, a short schedule) beside
+# the mean-pose and random-window references, and render videos and plots of the run.
 # Usage: scripts/demo.sh [OUT_DIR]   (default demo/)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -11,4 +12,11 @@ PATS=.venv/bin/pats
 "$PATS" ingest "$OUT/raw" "$OUT/corpus"
 "$PATS" split "$OUT/corpus" --by predefined
 "$PATS" info "$OUT/corpus"
-echo "corpus: $OUT/corpus (manifest.csv, rejects.csv, shards/); raw corpus: $OUT/raw"
+"$PATS" validate "$OUT/corpus"
+"$PATS" bench --model mixstage --corpus "$OUT/corpus" --speakers corden,lec_cosmic,ytch_prof,oliver \
+  --preset cpu --steps 400 --out "$OUT/bench"
+"$PATS" render "$OUT/bench" --windows 2
+echo
+echo "corpus:   $OUT/corpus (manifest.csv, rejects.csv, shards/); raw corpus: $OUT/raw"
+echo "tables:   $OUT/bench/table.md (also results.json, results.csv)"
+echo "pictures: $OUT/bench/render/ (window*.mp4 videos, transfer_is.png, tsne.png, dev_curves.png)"

@@ -169,3 +169,24 @@ def test_render_run_writes_videos_and_plots(ref20, corpus, tmp_path):
     for png in ("transfer_is.png", "tsne.png", "dev_curves.png"):
         img = cv2.imread(str(tmp_path / "render" / png))
         assert img is not None and img.std() > 5
+
+
+def test_suite_runs_the_sets_the_corpus_has_shares_the_classifier_and_writes_the_paper_layout(corpus, tmp_path):
+    from pats.bench import run_suite
+    events = []
+    tiny = {k: v for k, v in TINY.items() if k != "speakers"}
+    res = run_suite(corpus, "table2", models=["stage"], out=tmp_path, steps=4, seeds=(0,), progress=events.append,
+                    **{**tiny, "eval_every": 2})
+    # a 2-speaker corpus runs the 2-speaker set and the derived primary-arm pair; everything else is named
+    assert [e["key"] for e in res["entries"]] == ["spk2", "primary_arm"]
+    skipped = [e["message"] for e in events if e["event"] == "skipped"]
+    assert len(skipped) == 5 and skipped == res["skipped"]
+    assert any("'4 speakers' skipped: the corpus has no ytch_prof, oliver" in m for m in skipped)
+    arm = res["results"]["primary_arm"]["stage"]
+    assert arm["config"]["speakers"] == ["lec_cosmic|leftarm", "lec_cosmic|rightarm"]
+    assert arm["provenance"]["classifier"]["path"].startswith(str(tmp_path / "primary_arm" / "classifier"))
+    steps = [e for e in events if e["event"] == "step" and e["run"] == "stage"]
+    assert [e["step"] for e in steps[:4]] == [1, 2, 3, 4] and steps[0]["steps"] == 4
+    text = (tmp_path / "table2.md").read_text()
+    assert text == res["table"] and "| stage |" in text and "[2.17]" in text and "[3.14]" in text
+    assert "Not run:" in text and json.loads((tmp_path / "suite.json").read_text())["skipped"] == skipped

@@ -215,3 +215,13 @@ def test_mean_std_over_seeds():
     assert out["pck"] == pytest.approx((0.6, math.sqrt(0.02))) and out["f1"] == pytest.approx((1.0, 0.0))
     mean, std = m.mean_std([4.0])
     assert mean == 4.0 and math.isnan(std)
+
+
+def test_pck_frames_averages_to_the_pooled_pck_and_scores_each_frame():
+    rng = np.random.default_rng(3)
+    gt = rng.normal(0, 50, (3, 7, 104))
+    pred = gt + rng.normal(0, 8, gt.shape)
+    frames = m.pck_frames(pred, gt)
+    assert frames.shape == (3, 7) and ((0 <= frames) & (frames <= 1)).all()
+    assert frames.mean() == pytest.approx(m.pck(pred, gt)["pck"])
+    assert (m.pck_frames(gt, gt) == 1).all()
