@@ -262,7 +262,7 @@ def bench(model_name: str, suite: str | None, models: str | None, corpus: str, s
     \b
     Examples:
       pats bench --model mixstage --corpus corpus/ --speakers corden,lec_cosmic --steps 500 --out runs/ms
-      pats bench --suite table1 --corpus corpus/ --steps 1500 --lr 1e-3 --select pck --out runs/tables
+      pats bench --suite table1 --corpus corpus/ --steps 3000 --lr 1e-3 --select pck --out runs/tables
     """
     from pats import distributed
     from pats.bench import run_bench, run_suite
@@ -310,7 +310,8 @@ def bench(model_name: str, suite: str | None, models: str | None, corpus: str, s
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed for choosing the windows.")
 def render(run: str, out: str | None, corpus: str | None, windows: int, seed: int) -> None:
     """Pictures of a `pats bench` run: skeleton videos of ground truth beside the generated gestures, the
-    style x content heatmap of transfer inception scores, a t-SNE of the gesture space, dev curves.
+    style x content grid of style transfer (the fraction classified as the target), a t-SNE of the gesture
+    space, dev curves.
 
     \b
     Example:

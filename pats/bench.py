@@ -355,12 +355,20 @@ def _transfer(model, clf, data, style_of_global):
             is_m, is_s = pm.inception_score(p)
             res[f"{src}->{tgt}"] = {"is": is_m, "is_std": is_s, "transfer_acc": float((p.argmax(1) == j).mean())}
             probs_all.append((p, j))
-    if not probs_all:
-        return {"pairs": {}, "pooled": {}}
-    P = np.concatenate([p for p, _ in probs_all])
-    tg = np.concatenate([np.full(len(p), j) for p, j in probs_all])
-    is_m, is_s = pm.inception_score(P)
-    return {"pairs": res, "pooled": {"is": is_m, "is_std": is_s, "transfer_acc": float((P.argmax(1) == tg).mean())}}
+    return {"pairs": res, "pooled": pooled_transfer(probs_all)}
+
+
+def pooled_transfer(probs_by_target: list[tuple[np.ndarray, int]]) -> dict:
+    """IS (10 splits, mean and std) and the fraction classified as the target, over the style-transfer outputs
+    of every pair: ``probs_by_target`` holds each pair's classifier probabilities (n, C) and its target."""
+    if not probs_by_target:
+        return {}
+    P = np.concatenate([p for p, _ in probs_by_target])
+    target = np.concatenate([np.full(len(p), j) for p, j in probs_by_target])
+    # the rows come pair by pair: shuffled (fixed seed), each of the 10 IS splits mixes every target style
+    order = np.random.default_rng(0).permutation(len(P))
+    is_m, is_s = pm.inception_score(P[order])
+    return {"is": is_m, "is_std": is_s, "transfer_acc": float((P.argmax(1) == target).mean())}
 
 
 # ------------------------------------------------------------------------------------------ the bench
@@ -579,8 +587,8 @@ __all__ = ["run_bench", "run_suite", "corpus_speakers", "score", "train_classifi
 def render_run(run_dir, out=None, corpus=None, windows: int = 4, seed: int = 0, run_seed: int = 0) -> list[Path]:
     """Pictures of a finished bench run into ``out`` (default ``<run_dir>/render``): for ``windows`` random
     test windows a video of the ground truth beside the generated gestures (shoulder-normalised pixels,
-    root-relative; the masked neck, nose and eyes at the root), the style x content heatmap of the transfer
-    inception scores (multi-speaker models), a t-SNE of ground-truth and generated test windows, and the
+    root-relative; the masked neck, nose and eyes at the root), the style x content grid of style transfer
+    (multi-speaker models: the fraction of outputs classified as the target style), a t-SNE of ground-truth and generated test windows, and the
     dev-score curve of every trained model. ``corpus`` overrides the path recorded in results.json."""
     from . import render
     from .corpus import Corpus
@@ -616,9 +624,10 @@ def render_run(run_dir, out=None, corpus=None, windows: int = 4, seed: int = 0, 
         grid = np.full((len(speakers), len(speakers)), np.nan)
         for pair, value in transfer.items():
             src, tgt = pair.split("->")
-            grid[speakers.index(tgt), speakers.index(src)] = value["is"]
-        written.append(render.heatmap_grid(out / "transfer_is.png", grid, speakers, speakers,
-                                           title=f"{name}: inception score of style transfer"))
+            grid[speakers.index(tgt), speakers.index(src)] = value["transfer_acc"]
+        # per pair the IS is 1 by construction (every output should be the one target): show the hit rate
+        written.append(render.heatmap_grid(out / "transfer_grid.png", grid, speakers, speakers,
+                                           title=f"{name}: style transfer, fraction classified as the target"))
     features = np.concatenate([gt_px, pred_px])[:, ::4].reshape(2 * len(gt_px), -1)
     labels = [f"{speakers[s]} (truth)" for s in style] + [f"{speakers[s]} ({name})" for s in style]
     written.append(render.tsne_plot(out / "tsne.png", features, np.array(labels), seed=seed))

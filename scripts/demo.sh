@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Set up .venv, then run the main job end to end on a generated corpus: synthesise a raw corpus, ingest it
 # into shards, take the predefined split, train and score Mix-StAGE (cpu preset, a short schedule) beside
-# the mean-pose and random-window references, and render videos and plots of the run.
+# the mean-pose and random-window references, and render videos and plots of the run. 400 steps is a
+# smoke-sized schedule: see benchmarks/RESULTS.md for what 3000 steps give.
 # Usage: scripts/demo.sh [OUT_DIR]   (default demo/)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -14,9 +15,9 @@ PATS=.venv/bin/pats
 "$PATS" info "$OUT/corpus"
 "$PATS" validate "$OUT/corpus"
 "$PATS" bench --model mixstage --corpus "$OUT/corpus" --speakers corden,lec_cosmic,ytch_prof,oliver \
-  --preset cpu --steps 400 --out "$OUT/bench"
+  --preset cpu --steps 400 --lr 1e-3 --select pck --out "$OUT/bench"
 "$PATS" render "$OUT/bench" --windows 2
 echo
 echo "corpus:   $OUT/corpus (manifest.csv, rejects.csv, shards/); raw corpus: $OUT/raw"
 echo "tables:   $OUT/bench/table.md (also results.json, results.csv)"
-echo "pictures: $OUT/bench/render/ (window*.mp4 videos, transfer_is.png, tsne.png, dev_curves.png)"
+echo "pictures: $OUT/bench/render/ (window*.mp4 videos, transfer_grid.png, tsne.png, dev_curves.png)"

@@ -5,6 +5,7 @@ import csv
 import hashlib
 import json
 
+import numpy as np
 import pytest
 import torch
 
@@ -160,13 +161,13 @@ def test_render_run_writes_videos_and_plots(ref20, corpus, tmp_path):
     out, _ = ref20
     written = render_run(out, tmp_path / "render", corpus=corpus, windows=2)
     names = sorted(p.name for p in written)
-    assert [n for n in names if n.endswith(".mp4")] and {"transfer_is.png", "tsne.png", "dev_curves.png"} <= set(names)
+    assert [n for n in names if n.endswith(".mp4")] and {"transfer_grid.png", "tsne.png", "dev_curves.png"} <= set(names)
     video = next(p for p in written if p.suffix == ".mp4")
     cap = cv2.VideoCapture(str(video))
     ok, frame = cap.read()
     assert ok and int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 64
     assert (frame.reshape(-1, 3) < 200).any(axis=1).mean() > 0.005  # bones drawn on the white canvas
-    for png in ("transfer_is.png", "tsne.png", "dev_curves.png"):
+    for png in ("transfer_grid.png", "tsne.png", "dev_curves.png"):
         img = cv2.imread(str(tmp_path / "render" / png))
         assert img is not None and img.std() > 5
 
@@ -190,3 +191,14 @@ def test_suite_runs_the_sets_the_corpus_has_shares_the_classifier_and_writes_the
     text = (tmp_path / "table2.md").read_text()
     assert text == res["table"] and "| stage |" in text and "[2.17]" in text and "[3.14]" in text
     assert "Not run:" in text and json.loads((tmp_path / "suite.json").read_text())["skipped"] == skipped
+
+
+def test_pooled_transfer_mixes_the_targets_in_every_is_split():
+    from pats.bench import pooled_transfer
+    sure = np.eye(2)
+    # 40 outputs of pair a->b all classified b, then 40 of b->a all classified a: a perfect transfer
+    res = pooled_transfer([(np.repeat(sure[[1]], 40, 0), 1), (np.repeat(sure[[0]], 40, 0), 0)])
+    assert res["transfer_acc"] == 1.0
+    assert res["is"] > 1.8  # ~2 = the number of styles; splits cut in order would each hold one class: IS 1
+    wrong = pooled_transfer([(np.repeat(sure[[0]], 40, 0), 1), (np.repeat(sure[[0]], 40, 0), 0)])
+    assert wrong["transfer_acc"] == 0.5 and wrong["is"] == pytest.approx(1.0)
