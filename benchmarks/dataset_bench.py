@@ -5,7 +5,7 @@ Usage: python benchmarks/dataset_bench.py [--work DIR] [--minutes 120] [--items 
 1. Throughput. A generated corpus of `--minutes` of intervals (default 120 = 2 hours, 4 speakers;
    `pats synth` takes about 1.5 minutes for it and ingest about half a minute more; `--work DIR` keeps
    and reuses it). Random 64-frame windows (pose/normalize + audio/log_mel_400, "time" alignment), in
-   batches of 64 through a DataLoader with 0 and 2 workers, files in the page cache; against the ceiling
+   batches of 64 through a DataLoader with 0, 1 and 2 workers, files in the page cache; against the ceiling
    of slicing the same windows out of arrays already in memory (numpy slices, stacked into the same
    batch tensors) and against the Dataset with in_memory=True. For the breakdown, the same two reads per
    window through the source's `read` alone, and as bare h5py slices with handles and offsets prepared.
@@ -156,7 +156,7 @@ def throughput(out: Path, items: int) -> dict:
     _loader_rate(ds, idx[: BATCH * 8], 0)  # warm-up
     res["memory_slicing_per_s"] = _memory_rate(ds, np.asarray(idx))
     res["source_read_per_s"], res["h5py_slicing_per_s"] = _read_rates(ds, np.asarray(idx))
-    for w in (0, 2):
+    for w in (0, 1, 2):
         rate, first = _loader_rate(ds, idx, w)
         res[f"workers{w}_per_s"] = rate
         res[f"workers{w}_first_batch_s"] = first
@@ -220,8 +220,8 @@ def main() -> None:
     (HERE / "results" / "dataset.json").write_text(json.dumps(res, indent=2) + "\n")
     th, su = res["throughput"], res["startup"]
     print(f"dataset: {th['windows']} windows; random 64-frame windows/s: 0 workers {th['workers0_per_s']:.0f} "
-          f"({th['workers0_ratio']:.2f} of in-memory slicing {th['memory_slicing_per_s']:.0f}/s), 2 workers "
-          f"{th['workers2_per_s']:.0f} ({th['workers2_ratio']:.2f}), in_memory {th['in_memory_workers0_per_s']:.0f} "
+          f"({th['workers0_ratio']:.2f} of in-memory slicing {th['memory_slicing_per_s']:.0f}/s), 1 worker "
+          f"{th['workers1_per_s']:.0f} ({th['workers1_ratio']:.2f}), 2 workers {th['workers2_per_s']:.0f} ({th['workers2_ratio']:.2f}), in_memory {th['in_memory_workers0_per_s']:.0f} "
           f"({th['in_memory_ratio']:.2f}); source.read alone {th['source_read_per_s']:.0f}/s, h5py slicing "
           f"{th['h5py_slicing_per_s']:.0f}/s; 25 speakers start-up lazy {su['lazy']['startup_s']:.2f} s "
           f"+{su['lazy']['rss_growth_mb']:.0f} MB vs all in memory {su['memory']['startup_s']:.2f} s "
