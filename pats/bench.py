@@ -537,8 +537,7 @@ def run_bench(corpus, model="mixstage", speakers=None, preset="cpu", seeds=(0,),
 
 def corpus_speakers(corpus) -> list[str]:
     """The speakers of a corpus with at least one complete interval, sorted."""
-    m = corpus.manifest
-    return sorted(m.loc[m["status"] != "rejected", "speaker"].astype(str).unique())
+    return sorted(corpus.summary()["speaker"].astype(str).unique())
 
 
 def run_suite(corpus, suite="table1", models=None, out="bench", progress=None, **settings) -> dict:

@@ -139,23 +139,29 @@ def test_discriminator_learns(name):
     assert sum(losses[-5:]) / 5 < 0.7 * losses[0]
 
 
+def _style_and_audio_matter(m, a):
+    """Assert that another speaker id and other audio each change m's output; returns the output for id 0."""
+    y0 = m.generate(a, torch.zeros(4, dtype=torch.long))
+    y1 = m.generate(a, torch.ones(4, dtype=torch.long))
+    assert (y0 - y1).abs().max() > 1e-3 * y0.abs().max()
+    y2 = m.generate(a + torch.randn_like(a), torch.zeros(4, dtype=torch.long))
+    assert (y0 - y2).abs().max() > 1e-3 * y0.abs().max()
+    return y0
+
+
 @pytest.mark.parametrize("name", ["mixstage", "stage"])
 def test_style_and_audio_change_output(name):
     m = tiny(name)
     b = make_batch()
     calibrate_bn(m, b)
     a = b["audio/log_mel_400"]
-    y0 = m.generate(a, torch.zeros(4, dtype=torch.long))
-    y1 = m.generate(a, torch.ones(4, dtype=torch.long))
-    assert (y0 - y1).abs().max() > 1e-3 * y0.abs().max()
-    y2 = m.generate(a + torch.randn_like(a), torch.zeros(4, dtype=torch.long))
-    assert (y0 - y2).abs().max() > 1e-3 * y0.abs().max()
+    y0 = _style_and_audio_matter(m, a)
     # transfer with per-frame ids equals the per-window id when constant; deterministic
     y3 = m.generate(a, torch.zeros(4, T, dtype=torch.long))
     assert torch.equal(y0, y3)
     # style as soft weights: one-hot weights equal the id lookup
     y4 = m.generate(a, torch.nn.functional.one_hot(torch.ones(4, dtype=torch.long), 3).float())
-    assert torch.allclose(y1, y4, atol=1e-5)
+    assert torch.allclose(m.generate(a, torch.ones(4, dtype=torch.long)), y4, atol=1e-5)
 
 
 def test_single_speaker_models_depend_on_audio():
@@ -337,11 +343,7 @@ def test_munit_style_and_audio_change_output():
         m.train_step(b, phase="g")  # also fills the per-speaker style codes
     assert (m.speaker_counts[:3] > 0).all()
     a = b["audio/log_mel_400"]
-    y0 = m.generate(a, torch.zeros(4, dtype=torch.long))
-    y1 = m.generate(a, torch.ones(4, dtype=torch.long))
-    assert (y0 - y1).abs().max() > 1e-3 * y0.abs().max()
-    y2 = m.generate(a + torch.randn_like(a), torch.zeros(4, dtype=torch.long))
-    assert (y0 - y2).abs().max() > 1e-3 * y0.abs().max()
+    y0 = _style_and_audio_matter(m, a)
     ys = m.generate(a, b["pose/normalize"].flip(0))  # transfer from another window's pose
     assert (ys - m.generate(a, b["pose/normalize"])).abs().max() > 1e-3 * ys.abs().max()
 
