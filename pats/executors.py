@@ -1,30 +1,49 @@
-"""Where ingest's per-interval jobs run besides this machine: the workers of a dask.distributed cluster.
+"""Where ingest's per-interval jobs run: a pool of worker processes here, or the workers of a dask.distributed cluster.
 
-`dask_map` gives the same ordered, lazy map as the local pool of `pats.ingest`: results come back in the
-order of the items, with a bounded number of jobs in flight. The workers read the raw corpus themselves,
-so its path must name the same files on every worker (a shared filesystem), and they must have this
-package installed.
+`process_map` and `dask_map` give the same ordered, lazy map: results come back in the order of the
+items, with a bounded number of jobs in flight, and a worker's exception is raised as itself. Dask
+workers read the raw corpus themselves, so its path must name the same files on every worker (a shared
+filesystem), and they must have this package installed.
 """
 from __future__ import annotations
 
+import ctypes
 import hashlib
+import multiprocessing as mp
 import pickle
+import signal
+import sys
 import threading
+import traceback
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
+from multiprocessing.connection import Connection, wait
 from urllib.parse import urlsplit
 
 #: Jobs in flight per worker thread: enough to keep every thread busy, few enough that the finished
 #: intervals waiting to be written stay a bounded amount of memory however long the corpus.
 IN_FLIGHT_PER_THREAD = 4
+#: Jobs sent ahead to each local worker: one running and one waiting, so that no worker idles between jobs.
+LOCAL_DEPTH = 2
+#: Seconds a local worker gets to exit once told to, before it is terminated.
+EXIT_GRACE = 5.0
 #: Seconds to wait for the scheduler to answer.
 CONNECT_TIMEOUT = 30
 EXAMPLE = "dask://10.0.0.5:8786"
 
 
 class ExecutorError(RuntimeError):
-    """An executor that cannot be parsed or reached, or a job that killed a worker on every try."""
+    """An executor that cannot be parsed or reached, or a worker that died (locally, or on every dask try)."""
+
+
+class WorkerDied(ExecutorError):
+    """A local worker process died: killed, or out of memory."""
+
+    def __init__(self, pid: int, exitcode: int | None):
+        how = f"signal {-exitcode}" if exitcode is not None and exitcode < 0 else f"exit code {exitcode}"
+        super().__init__(f"a worker process died (pid {pid}, {how}: killed, or out of memory); finished shards "
+                         "are kept, re-run to resume")
 
 
 def dask_address(executor: str) -> str | None:
@@ -44,6 +63,192 @@ def dask_address(executor: str) -> str | None:
         raise ExecutorError(f"executor {executor!r} needs the 'distributed' package "
                             "(pip install 'pats[dask]')") from None
     return f"tcp://{parts.netloc}"
+
+
+@contextmanager
+def process_map(jobs: int, init: Callable, initargs: tuple) -> Iterator[Callable[[Callable, Iterable], Iterator]]:
+    """An ordered map over `jobs` worker processes here; each runs init(*initargs) once.
+
+    Not concurrent.futures or multiprocessing.Pool: their workers share one result pipe, and a worker
+    killed in the middle of writing its result leaves the pool waiting forever for the rest of it. Here
+    each worker has its own pipe, so a death is an end of file or a sentinel, and always an error.
+    """
+    workers = _Workers(jobs, init, initargs)
+    try:
+        yield workers.map
+    finally:
+        workers.close()
+
+
+class _Workers:
+    """Worker processes, each with its own duplex pipe; one map at a time runs over them."""
+
+    def __init__(self, jobs: int, init: Callable, initargs: tuple):
+        # fork where the platform has it: workers start in milliseconds with every module already imported
+        ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+        self.procs: list = []
+        self.conns: list[Connection] = []
+        self.clean = True  # False once a map stopped with jobs in flight: those workers are not listening
+        self.mapping = False
+        try:
+            for _ in range(max(1, jobs)):
+                ours, theirs = ctx.Pipe(duplex=True)
+                proc = ctx.Process(target=_serve, args=(theirs, [ours, *self.conns], init, initargs), daemon=True)
+                proc.start()
+                theirs.close()  # now only the worker holds its end: its death is an end of file here
+                self.procs.append(proc)
+                self.conns.append(ours)
+        except BaseException:
+            self.clean = False
+            self.close()
+            raise
+
+    def map(self, fn: Callable, items: Iterable) -> Iterator:
+        """fn(item) for each item, in order, over the workers; raises WorkerDied where one dies.
+
+        Items should be small (paths, plans): they are sent while large results may be coming back.
+        """
+        return self._ordered(fn, items)
+
+    def _ordered(self, fn: Callable, items: Iterable) -> Iterator:
+        if self.mapping:
+            raise RuntimeError("one map at a time over a process pool")
+        if not self.clean:
+            raise RuntimeError("this process pool stopped in the middle of a map: open a new one")
+        self.mapping = True
+        source = iter(items)
+        window = LOCAL_DEPTH * len(self.procs)  # bounds the finished results held back for order
+        sent = given = 0
+        owner: dict[int, int] = {}  # job number -> worker index, for the jobs in flight
+        load = [0] * len(self.procs)
+        done: dict[int, tuple[bool, object]] = {}
+        exhausted = False
+        try:
+            while True:
+                while not exhausted and sent < given + window and min(load) < LOCAL_DEPTH:
+                    try:
+                        item = next(source)
+                    except StopIteration:
+                        exhausted = True
+                        break
+                    w = load.index(min(load))
+                    self._send(w, (sent, fn, item))
+                    owner[sent] = w
+                    load[w] += 1
+                    sent += 1
+                if given in done:
+                    ok, value = done.pop(given)
+                    given += 1
+                    if not ok:
+                        raise value
+                    yield value
+                    continue
+                if exhausted and given == sent:
+                    return
+                for _, job, ok, value in self._receive():
+                    load[owner.pop(job)] -= 1
+                    done[job] = (ok, value)
+        finally:
+            self.mapping = False
+            if owner:
+                self.clean = False
+
+    def _send(self, w: int, message: tuple) -> None:
+        try:
+            self.conns[w].send(message)
+        except OSError:  # its end is closed: it died
+            self._died(w)
+
+    def _receive(self) -> list[tuple]:
+        """The messages of every worker with one ready; waits for at least one, or for a death."""
+        sentinels = {p.sentinel: w for w, p in enumerate(self.procs)}
+        conns = {id(c): w for w, c in enumerate(self.conns)}
+        messages = []
+        ready = wait([*self.conns, *sentinels])
+        for obj in ready:
+            if isinstance(obj, Connection):
+                w = conns[id(obj)]
+                try:
+                    job, ok, value = obj.recv()
+                except (EOFError, OSError):  # died before or while writing its result
+                    self._died(w)
+                if job < 0:
+                    raise value
+                messages.append((w, job, ok, value))
+        for obj in ready:
+            if not isinstance(obj, Connection):
+                self._died(sentinels[obj])
+        return messages
+
+    def _died(self, w: int) -> None:
+        """Raise why worker w is gone: its init's exception where that failed, else WorkerDied."""
+        proc, conn = self.procs[w], self.conns[w]
+        self.clean = False
+        proc.join(1.0)
+        try:
+            job, _, value = conn.recv() if conn.poll(0) else (0, True, None)
+        except (EOFError, OSError):
+            job = 0
+        if job < 0:
+            raise value  # its init failed, and it exited: that is the error, not its death
+        raise WorkerDied(proc.pid, proc.exitcode)
+
+    def close(self) -> None:
+        """Tell idle workers to exit; terminate any that are busy, dead-locked or slow to go."""
+        if self.clean:
+            for conn in self.conns:
+                try:
+                    conn.send(None)
+                except OSError:
+                    pass
+        for proc in self.procs:
+            if self.clean:
+                proc.join(EXIT_GRACE)
+            if proc.exitcode is None:
+                proc.kill()
+            proc.join()
+        for conn in self.conns:
+            conn.close()
+
+
+def _serve(conn: Connection, inherited: list[Connection], init: Callable, initargs: tuple) -> None:
+    """A local worker: init, then run the jobs of its pipe until told to stop or its coordinator dies."""
+    if sys.platform == "linux":
+        ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG: a kill -9 of the run leaves no worker
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the coordinator's to handle
+    for other in inherited:  # the coordinator's ends: held here, they would hide its death from recv
+        other.close()
+    try:
+        init(*initargs)
+    except BaseException as exc:
+        _reply(conn, -1, False, exc)
+        return
+    while True:
+        try:
+            message = conn.recv()
+        except EOFError:
+            return
+        if message is None:
+            return
+        job, fn, item = message
+        try:
+            _reply(conn, job, True, fn(item))
+        except Exception as exc:
+            _reply(conn, job, False, exc)
+
+
+def _reply(conn: Connection, job: int, ok: bool, value) -> None:
+    """Send a result or an exception; one that cannot be pickled goes as a RuntimeError with its traceback."""
+    try:
+        message = pickle.dumps((job, ok, value), protocol=pickle.HIGHEST_PROTOCOL)
+        if not ok:
+            pickle.loads(message)  # an exception class whose pickle cannot be loaded again is not rare
+    except Exception as exc:
+        if ok:
+            value = exc
+        text = "".join(traceback.format_exception(value)) if isinstance(value, BaseException) else repr(value)
+        message = pickle.dumps((job, False, RuntimeError(f"a worker's result could not be sent back:\n{text}")))
+    conn.send_bytes(message)
 
 
 @contextmanager

@@ -1,17 +1,11 @@
 """Ingest: a raw corpus into HDF5 shards plus a manifest, in parallel, resumable, deterministic."""
 from __future__ import annotations
 
-import ctypes
 import hashlib
 import json
-import multiprocessing as mp
 import os
-import signal
-import sys
 import time
 from collections.abc import Callable, Iterator
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -169,30 +163,8 @@ def _mapper(jobs: int, raw: Path, settings: Settings, vocab: Vocabulary | None =
         _init(*args)
         yield map
         return
-    # fork where the platform has it: workers start in milliseconds with every module already imported
-    method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
-    # not multiprocessing.Pool: its imap waits forever for the task of a worker that died (kill -9, OOM)
-    pool = ProcessPoolExecutor(jobs, mp_context=mp.get_context(method), initializer=_init_worker, initargs=args)
-    try:
-        yield lambda fn, items: _alive(pool.map(fn, items))
-    finally:
-        pool.shutdown(cancel_futures=True)
-
-
-def _init_worker(*args) -> None:
-    """_init in a pool worker that dies with its coordinator: a kill -9 of the run leaves no worker behind."""
-    if sys.platform == "linux":
-        ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-    _init(*args)
-
-
-def _alive(results: Iterator) -> Iterator:
-    """The results of a process pool, where a worker that died stops the run with a message, not a hang."""
-    try:
-        yield from results
-    except BrokenProcessPool:
-        raise IngestError("a worker process died (killed, or out of memory); finished shards are kept, "
-                          "re-run to resume") from None
+    with executors.process_map(jobs, _init, args) as pmap:
+        yield pmap
 
 
 def _reusable(shard_dir: Path, digests: dict[str, str]) -> dict[str, list[dict]]:
@@ -218,7 +190,8 @@ def ingest(raw: str | os.PathLike, out: str | os.PathLike, jobs: int | None = No
     """Ingest the raw corpus `raw` into the corpus folder `out`; re-running resumes where a run stopped.
 
     executor: "local" (`jobs` processes here) or "dask://HOST:PORT", a dask.distributed scheduler whose
-    workers see `raw` at the same path (raises executors.ExecutorError where it cannot be used).
+    workers see `raw` at the same path. Raises executors.ExecutorError where the executor cannot be used
+    or a worker dies (a local one, or a dask one on every try); the finished shards are kept.
     """
     t0 = time.perf_counter()
     settings = settings or Settings()
