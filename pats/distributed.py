@@ -153,6 +153,7 @@ def replicate(model, batch_size: int) -> Callable[[dict], dict]:
                          "equal share of every global batch")
     for t in model.state_dict().values():
         dist.broadcast(t, 0)
+    model.replica = (rank(), n)  # its per-window noise: this rank's rows of the global batch's draw
     params = list(model.parameters())
     _GradAverager(params)  # its hooks keep it alive
     buffers = [b for b in model.buffers() if b.is_floating_point()]

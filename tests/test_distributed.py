@@ -57,6 +57,23 @@ def test_rank_shares_make_up_the_global_batch(corpus):  # noqa: F811
         BalancedBatchSampler(ds, BATCH, num_replicas=2, rank=2)
 
 
+def test_ranks_draw_the_per_window_noise_one_process_draws():
+    import torch
+    from pats.models import build
+
+    one = build("munit", preset="cpu", n_speakers=2, seed=0)
+    ranks = [build("munit", preset="cpu", n_speakers=2, seed=0) for _ in range(2)]
+    for r, m in enumerate(ranks):
+        m.replica = (r, 2)
+    like = torch.zeros(())
+    for _ in range(3):  # MUNIT's random style codes, one per window of a global batch of 6
+        codes = one._rand_style(6, like)
+        a, b = (m._rand_style(3, like) for m in ranks)
+        assert torch.equal(a, codes[0::2]) and torch.equal(b, codes[1::2])  # the windows' positions
+        assert not torch.equal(a, b)
+        assert torch.equal(ranks[0]._rng.get_state(), ranks[1]._rng.get_state())  # the coin flips stay shared
+
+
 @pytest.fixture(scope="module")
 def single(corpus, ddp):  # noqa: F811
     """One process, the same global batch; it shares the torchrun run's speaker classifier."""

@@ -51,6 +51,16 @@ class Trainable(nn.Module):
     def _rand(self) -> float:
         return float(torch.rand((), generator=self._rng))
 
+    #: (this rank, number of ranks), set by pats.distributed.replicate; the ranks hold the global batch's
+    #: positions r, r + n, r + 2n, ... (pats.samplers)
+    replica = (0, 1)
+
+    def _randn(self, batch: int, *shape: int) -> torch.Tensor:
+        """Per-window N(0, 1) noise: the rows of this rank's windows in the global batch's draw, so that
+        n ranks use what one process would, and the model RNG stays the same on every rank."""
+        r, n = self.replica
+        return torch.randn(batch * n, *shape, generator=self._rng)[r::n]
+
     def end_epoch(self):
         for s in getattr(self, "schedulers", ()):
             s.step()

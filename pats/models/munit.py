@@ -173,7 +173,7 @@ class MUNIT(GANModel):
         return F.interpolate(c, size=T // 4, mode="linear", align_corners=False)
 
     def _rand_style(self, B, like):
-        return torch.randn(B, self.config["style_dim"], generator=self._rng).to(like.device, like.dtype)
+        return self._randn(B, self.config["style_dim"]).to(like.device, like.dtype)
 
     def fake(self, batch):
         pose = batch[self.config.get("pose_key", POSE_KEY)]
