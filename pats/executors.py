@@ -251,15 +251,24 @@ def _reply(conn: Connection, job: int, ok: bool, value) -> None:
     conn.send_bytes(message)
 
 
-@contextmanager
-def dask_map(address: str, init: Callable, initargs: tuple) -> Iterator[Callable[[Callable, Iterable], Iterator]]:
-    """An ordered map over the workers of the scheduler at `address`; each worker runs init(*initargs) once."""
+def check_dask(address: str) -> None:
+    """Raise ExecutorError unless the scheduler at `address` answers: before any long work that needs it."""
+    _connect(address).close()
+
+
+def _connect(address: str):
     from distributed import Client
 
     try:
-        client = Client(address, timeout=CONNECT_TIMEOUT, set_as_default=False)
+        return Client(address, timeout=CONNECT_TIMEOUT, set_as_default=False)
     except OSError as exc:
         raise ExecutorError(f"{address}: cannot connect to the dask scheduler ({exc})") from None
+
+
+@contextmanager
+def dask_map(address: str, init: Callable, initargs: tuple) -> Iterator[Callable[[Callable, Iterable], Iterator]]:
+    """An ordered map over the workers of the scheduler at `address`; each worker runs init(*initargs) once."""
+    client = _connect(address)
     try:
         state = (init, initargs)
         key = hashlib.sha256(pickle.dumps(state)).hexdigest()

@@ -197,6 +197,8 @@ def ingest(raw: str | os.PathLike, out: str | os.PathLike, jobs: int | None = No
     settings = settings or Settings()
     jobs = max(1, jobs or len(os.sched_getaffinity(0)))
     dask = executors.dask_address(executor)
+    if dask is not None:
+        executors.check_dask(dask)  # now, not after planning a large corpus
     raw, out = (Path(raw) if dask is None else Path(raw).resolve()), Path(out)  # workers have another cwd
     corpus = RawCorpus(raw, settings.pattern, fps)
     tasks, row_rejects = corpus.plan()

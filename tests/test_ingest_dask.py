@@ -1,6 +1,7 @@
 """`--executor dask://HOST:PORT`: a dask.distributed cluster writes the same corpus as a local run."""
 import functools
 import os
+import socket
 import sys
 from pathlib import Path
 
@@ -8,6 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 from cli.main import main
+from pats import executors
 from pats.executors import ExecutorError, dask_address, dask_map
 from pats.ingest import ingest
 
@@ -52,6 +54,18 @@ def test_without_the_package_a_dask_executor_is_refused_up_front(monkeypatch):
     with pytest.raises(ExecutorError, match=r"needs the 'distributed' package \(pip install 'pats\[dask\]'\)"):
         dask_address("dask://10.0.0.5:8786")
     assert dask_address("local") is None
+
+
+def test_an_unreachable_scheduler_is_reported_before_any_planning(monkeypatch, tmp_path):
+    pytest.importorskip("distributed", reason=NO_DASK)
+    monkeypatch.setattr(executors, "CONNECT_TIMEOUT", 1)
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]  # nobody listens there once the socket is closed
+    # RAW does not exist: planning it would fail with another error
+    with pytest.raises(ExecutorError, match=f"tcp://127.0.0.1:{port}: cannot connect to the dask scheduler"):
+        ingest(tmp_path / "no-raw", tmp_path / "out", executor=f"dask://127.0.0.1:{port}")
+    assert not (tmp_path / "out").exists()
 
 
 def test_executor_names_are_parsed():
