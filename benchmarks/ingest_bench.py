@@ -36,7 +36,7 @@ def _frame_files(raw: Path) -> tuple[list[str], list[tuple[str, float, float]]]:
     tasks, _ = RawCorpus(raw).plan()
     frames, segments = [], []
     for t in tasks:
-        index = openpose.index_frames(t.keypoints)
+        index = openpose.index_frames(raw / t.keypoints)
         frames += [index.path(i) for i in index.between(*alignment.source_frame_range(t.start, t.end, t.fps))]
         if t.audio is not None:
             segments.append((str(raw / t.audio.path), t.audio.offset, t.duration))
