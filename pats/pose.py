@@ -36,6 +36,7 @@ def fill_missing(times: np.ndarray, kp: np.ndarray) -> np.ndarray:
     """
     out = kp.astype(np.float64, copy=True)
     never: list[int] = []
+    frames: dict[tuple[int, int], tuple] = {}  # per arm: its 21 hand points share one forearm frame
     for j in range(sk.N_JOINTS):  # body joints (0-9) come first, so wrists are filled before hands
         seen = out[:, j, 2] > 0
         if seen.all():
@@ -48,9 +49,11 @@ def fill_missing(times: np.ndarray, kp: np.ndarray) -> np.ndarray:
             for c in (0, 1):
                 out[~seen, j, c] = np.interp(times[~seen], times[seen], out[seen, j, c])
         else:
-            origin, along, across = _forearm_frame(out, *arm)
+            if arm not in frames:
+                origin, along, across = _forearm_frame(out, *arm)
+                frames[arm] = origin, along, across, (along ** 2).sum(axis=1)
+            origin, along, across, scale = frames[arm]
             rel = out[:, j, :2] - origin
-            scale = (along ** 2).sum(axis=1)
             local = [(rel * axis).sum(axis=1) / scale for axis in (along, across)]
             a, b = (np.interp(times[~seen], times[seen], x[seen]) for x in local)
             out[~seen, j, :2] = origin[~seen] + a[:, None] * along[~seen] + b[:, None] * across[~seen]
