@@ -26,6 +26,10 @@ from urllib.parse import urlsplit
 IN_FLIGHT_PER_THREAD = 4
 #: Jobs sent ahead to each local worker: one running and one waiting, so that no worker idles between jobs.
 LOCAL_DEPTH = 2
+#: Jobs a local worker may run ahead of the oldest unfinished one, whose results wait to be yielded in
+#: order: enough that one long interval does not idle the other workers, and a bounded amount of memory
+#: (an interval's arrays are a few MB).
+LOCAL_AHEAD = 8
 #: Seconds a local worker gets to exit once told to, before it is terminated.
 EXIT_GRACE = 5.0
 #: Seconds to wait for the scheduler to answer.
@@ -117,7 +121,7 @@ class _Workers:
             raise RuntimeError("this process pool stopped in the middle of a map: open a new one")
         self.mapping = True
         source = iter(items)
-        window = LOCAL_DEPTH * len(self.procs)  # bounds the finished results held back for order
+        window = LOCAL_AHEAD * len(self.procs)  # bounds the finished results held back for order
         sent = given = 0
         owner: dict[int, int] = {}  # job number -> worker index, for the jobs in flight
         load = [0] * len(self.procs)

@@ -150,3 +150,22 @@ def test_stopping_early_leaves_no_worker_behind():
         with pytest.raises(RuntimeError, match="stopped in the middle of a map"):
             next(pmap(_slow_double, range(3)))  # its workers may still be sending that map's results
     assert not mp.active_children()
+
+
+def _first_waits_for_last(marker: str, last: int, x: int) -> bool:
+    """Job 0 waits for the last job to have run, on another worker: True if it did."""
+    if x == last:
+        Path(marker).touch()
+    if x == 0:
+        deadline = time.monotonic() + 20
+        while not Path(marker).exists():
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.001)
+    return True
+
+
+def test_one_long_job_does_not_stall_the_other_workers(tmp_path):
+    # 12 jobs: while job 0 runs, the other worker must be sent (and run) every job up to the last
+    fn = functools.partial(_first_waits_for_last, str(tmp_path / "last-ran"), 11)
+    assert _run(fn, range(12)) == [True] * 12
