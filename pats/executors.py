@@ -112,9 +112,6 @@ class _Workers:
 
         Items should be small (paths, plans): they are sent while large results may be coming back.
         """
-        return self._ordered(fn, items)
-
-    def _ordered(self, fn: Callable, items: Iterable) -> Iterator:
         if self.mapping:
             raise RuntimeError("one map at a time over a process pool")
         if not self.clean:
@@ -149,7 +146,7 @@ class _Workers:
                     continue
                 if exhausted and given == sent:
                     return
-                for _, job, ok, value in self._receive():
+                for job, ok, value in self._receive():
                     load[owner.pop(job)] -= 1
                     done[job] = (ok, value)
         finally:
@@ -166,36 +163,35 @@ class _Workers:
     def _receive(self) -> list[tuple]:
         """The messages of every worker with one ready; waits for at least one, or for a death."""
         sentinels = {p.sentinel: w for w, p in enumerate(self.procs)}
-        conns = {id(c): w for w, c in enumerate(self.conns)}
-        messages = []
         ready = wait([*self.conns, *sentinels])
-        for obj in ready:
-            if isinstance(obj, Connection):
-                w = conns[id(obj)]
-                try:
-                    job, ok, value = obj.recv()
-                except (EOFError, OSError):  # died before or while writing its result
-                    self._died(w)
-                if job < 0:
-                    raise value
-                messages.append((w, job, ok, value))
+        messages = [self._recv(self.conns.index(obj)) for obj in ready if isinstance(obj, Connection)]
         for obj in ready:
             if not isinstance(obj, Connection):
                 self._died(sentinels[obj])
         return messages
 
-    def _died(self, w: int) -> None:
-        """Raise why worker w is gone: its init's exception where that failed, else WorkerDied."""
-        proc, conn = self.procs[w], self.conns[w]
-        self.clean = False
-        proc.join(1.0)
+    def _recv(self, w: int) -> tuple:
+        """Worker w's next message; raises its init's exception where that failed, WorkerDied where it died."""
         try:
-            job, _, value = conn.recv() if conn.poll(0) else (0, True, None)
-        except (EOFError, OSError):
-            job = 0
-        if job < 0:
-            raise value  # its init failed, and it exited: that is the error, not its death
-        raise WorkerDied(proc.pid, proc.exitcode)
+            job, ok, value = self.conns[w].recv()
+        except (EOFError, OSError):  # it died before or while writing the message
+            raise self._death(w) from None
+        if job < 0:  # its init failed, and it exited: that is the error, not its death
+            self.clean = False
+            raise value
+        return job, ok, value
+
+    def _died(self, w: int) -> None:
+        """Raise why worker w is gone, seen by its sentinel or a failed send."""
+        if self.conns[w].poll(0):
+            self._recv(w)  # an init failure, or half a message, raises here
+        raise self._death(w)
+
+    def _death(self, w: int) -> WorkerDied:
+        self.clean = False
+        proc = self.procs[w]
+        proc.join(1.0)
+        return WorkerDied(proc.pid, proc.exitcode)
 
     def close(self) -> None:
         """Tell idle workers to exit; terminate any that are busy, dead-locked or slow to go."""
