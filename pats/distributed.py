@@ -1,6 +1,6 @@
 """Data-parallel training for ``pats bench`` under ``torchrun``.
 
-    torchrun --nproc_per_node=2 -m cli.main bench --model mixstage --corpus corpus/ --speakers a,b --batch-size 16
+    torchrun --nproc_per_node=2 -m pats_cli.main bench --model mixstage --corpus corpus/ --speakers a,b --batch-size 16
 
 :func:`init_from_env` initialises the process group from torchrun's environment (``RANK``, ``WORLD_SIZE``,
 ``LOCAL_RANK``, ``MASTER_ADDR``/``MASTER_PORT``): backend gloo on the CPU, nccl on CUDA (rank r on

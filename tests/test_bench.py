@@ -527,7 +527,7 @@ def test_official_scores_are_the_metrics_of_the_interval_joined_generations(offi
 def test_a_run_folder_is_not_resumed_under_another_protocol(ref20, official, corpus, truth):
     from click.testing import CliRunner
 
-    from cli.main import main
+    from pats_cli.main import main
     paper_out, paper = ref20
     official_out, _ = official
     assert paper["config"]["protocol"] == "paper"

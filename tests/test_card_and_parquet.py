@@ -13,7 +13,7 @@ import pytest
 from click.testing import CliRunner
 
 import rawcorpus as rc
-from cli.main import main
+from pats_cli.main import main
 from pats.card import PATS_BIBTEX, PATS_LICENSE, TOOLKIT_BIBTEX, dataset_card, size_category
 from pats.corpus import Corpus, split_digest
 from pats.ingest import ingest

@@ -1,7 +1,7 @@
 import pytest
 from click.testing import CliRunner
 
-from cli.main import main
+from pats_cli.main import main
 
 import rawcorpus as rc
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from cli.main import _Bar, _TrainBar, main
+from pats_cli.main import _Bar, _TrainBar, main
 from pats.ingest import ingest
 from pats.release import write_release
 from pats.synth import synthesize
@@ -190,7 +190,7 @@ def test_export_of_a_folder_that_is_not_a_corpus_speaks_of_a_corpus(work):
 def test_export_parquet_without_pyarrow_is_one_line_with_the_install_command(work):
     # A fresh interpreter in which `import pyarrow` fails from the start, as where it is not installed (pandas,
     # imported in this process with pyarrow, would keep using it).
-    code = "import sys; sys.modules['pyarrow'] = None; from cli.main import main; main()"
+    code = "import sys; sys.modules['pyarrow'] = None; from pats_cli.main import main; main()"
     before = _snapshot(work)
     result = subprocess.run([sys.executable, "-c", code, "export", str(work / "corpus"), str(work / "out"),
                              "--layout", "parquet"], capture_output=True, text=True, timeout=120,

@@ -35,7 +35,7 @@ def _free_port() -> int:
 
 def _torchrun(corpus_dir, out, steps) -> str:
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", f"--master_port={_free_port()}",
-           "-m", "cli.main", "bench", "--corpus", str(corpus_dir), "--speakers", ",".join(SPEAKERS),
+           "-m", "pats_cli.main", "bench", "--corpus", str(corpus_dir), "--speakers", ",".join(SPEAKERS),
            "--steps", str(steps), "--batch-size", str(BATCH), "--eval-every", str(EVERY), "--out", str(out)]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     done = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=300)

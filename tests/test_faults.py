@@ -56,7 +56,7 @@ def reference(raw, tmp_path_factory):
 
 
 def _cmd(raw: Path, out: Path) -> list[str]:
-    return [sys.executable, "-m", "cli.main", "ingest", str(raw), str(out), "--jobs", "2",
+    return [sys.executable, "-m", "pats_cli.main", "ingest", str(raw), str(out), "--jobs", "2",
             "--shard-hours", str(SHARD_SECONDS / 3600)]
 
 

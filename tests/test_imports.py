@@ -33,3 +33,24 @@ def test_the_dataset_imports_neither_librosa_numba_nor_scipy(child):
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="resident memory read from /proc/self/status")
 def test_the_dataset_import_adds_little_memory_to_torchs(child):
     assert child["growth_mb"] < 30, f"from pats import PATSDataset added {child['growth_mb']:.0f} MB after torch"
+
+
+def test_setup_cfg_lists_every_package_and_installs_the_command_as_pats_cli():
+    import configparser
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    cfg = configparser.ConfigParser()
+    cfg.read(root / "setup.cfg")
+    listed = set(cfg["options"]["packages"].split())
+    folders = {".".join(p.parent.relative_to(root).parts) for p in (root / "pats").rglob("__init__.py")}
+    assert listed - {"pats_cli"} == folders
+    assert "pats_cli" in listed and cfg["options"]["package_dir"].split() == ["pats_cli", "=", "cli"]
+    assert cfg["options.entry_points"]["console_scripts"].strip() == "pats = pats_cli.main:main"
+
+
+def test_the_installed_command_is_importable_as_pats_cli_outside_the_checkout(tmp_path):
+    out = subprocess.run([sys.executable, "-c", "import pats_cli.main, importlib.util; "
+                          "print(importlib.util.find_spec('cli') is None)"],
+                         capture_output=True, text=True, check=True, cwd=tmp_path)
+    assert out.stdout.strip() == "True"

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from cli.main import main
+from pats_cli.main import main
 from pats import executors
 from pats.executors import ExecutorError, dask_address, dask_map
 from pats.ingest import ingest

@@ -398,7 +398,7 @@ def test_pandas_reads_the_exported_text_meta_where_pytables_is_installed(exporte
 def test_import_keeps_the_released_dtypes_and_float32_halves_the_floats(release_dir, imported, shared_data, tmp_path):
     from click.testing import CliRunner
 
-    from cli.main import main
+    from pats_cli.main import main
 
     out, corpus = imported[0], imported[1]
     declared = corpus.info["dtypes"]

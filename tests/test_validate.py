@@ -6,7 +6,7 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-from cli.main import main
+from pats_cli.main import main
 from pats.ingest import ingest
 from pats.validate import validate
 
