@@ -11,7 +11,7 @@ import pats.models as pm
 from pats.models import checkpoint
 from pats.models.blocks import AudioEncoder
 
-from test_models import TINY, make_batch, tiny
+from helpers import TINY, make_batch, tiny
 
 WIDTHS, OUT, N_MELS, T = (4, 8, 16), 16, 64, 64
 

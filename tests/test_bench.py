@@ -12,43 +12,32 @@ import torch
 
 from pats.bench import (METRICS, STYLE_METRICS, TIMING_METRICS, TRANSFER_CONTROLS, TRIVIAL,
                         run_bench)
-from pats.ingest import ingest
-from pats.synth import synthesize
 
-from conftest import assert_valid
+from helpers import BENCH_SPEAKERS as SPEAKERS
+from helpers import same_weights
 
-SPEAKERS = ["corden", "lec_cosmic"]
 TINY = dict(speakers=SPEAKERS, preset="cpu", batch_size=8, eval_every=5, classifier_steps=20,
             model_settings={"scale": 0.0625}, classifier_settings={"scale": 0.0625}, permutations=9)
 
 
 @pytest.fixture(scope="module")
-def corpus(tmp_path_factory):
-    root = tmp_path_factory.mktemp("bench")
-    synthesize(root / "raw", speakers=2, minutes=2, seed=0)
-    ingest(root / "raw", root / "corpus", jobs=1)
-    assert_valid(root / "corpus")
-    return root / "corpus"
-
-
-@pytest.fixture(scope="module")
-def truth(corpus):
+def truth(bench_corpus):
     """The fixture corpus' ground truth (coupling 1: every stroke is caused by the audio)."""
-    path = corpus.parent / "raw" / "truth" / "truth.h5"
+    path = bench_corpus.parent / "raw" / "truth" / "truth.h5"
     assert path.is_file()
     return path
 
 
 @pytest.fixture(scope="module")
-def ref20(corpus, truth, tmp_path_factory):
+def ref20(bench_corpus, truth, tmp_path_factory):
     out = tmp_path_factory.mktemp("ref20")
-    return out, run_bench(corpus, model="mixstage", seeds=(0,), steps=20, out=out, truth=truth, **TINY)
+    return out, run_bench(bench_corpus, model="mixstage", seeds=(0,), steps=20, out=out, truth=truth, **TINY)
 
 
 @pytest.fixture(scope="module")
-def data(corpus):
+def data(bench_corpus):
     from pats.bench import _Data
-    return _Data(corpus, SPEAKERS, TINY["batch_size"])
+    return _Data(bench_corpus, SPEAKERS, TINY["batch_size"])
 
 
 def _metrics(res):
@@ -121,10 +110,10 @@ def test_result_files_and_keys(ref20):
     assert "- mixstage - oracle:" in table
 
 
-def test_provenance(ref20, corpus):
+def test_provenance(ref20, bench_corpus):
     out, res = ref20
     prov = res["provenance"]
-    assert prov["manifest_sha256"] == hashlib.sha256((corpus / "manifest.csv").read_bytes()).hexdigest()
+    assert prov["manifest_sha256"] == hashlib.sha256((bench_corpus / "manifest.csv").read_bytes()).hexdigest()
     for k in ("split_digest", "pats_version", "seeds", "classifier", "motion_classifier", "timings", "truth"):
         assert prov[k] not in (None, "", {})
     for key in ("classifier", "motion_classifier"):
@@ -139,29 +128,21 @@ def test_provenance(ref20, corpus):
     torch.load(out / "seed0" / "mixstage" / "last_opt.pt", weights_only=True)
 
 
-def test_same_seed_same_results(ref20, corpus, truth, tmp_path):
+def test_same_seed_same_results(ref20, bench_corpus, truth, tmp_path):
     ref_out, res = ref20
-    again = run_bench(corpus, model="mixstage", seeds=(0,), steps=20, out=tmp_path, truth=truth, **TINY)
+    again = run_bench(bench_corpus, model="mixstage", seeds=(0,), steps=20, out=tmp_path, truth=truth, **TINY)
     assert _metrics(again) == _metrics(res)
-    _same_weights(tmp_path, ref_out)  # bit-identical weights: same machine, same thread count
+    same_weights(tmp_path, ref_out)  # bit-identical weights: same machine, same thread count
 
 
-def _same_weights(a, b):
-    wa = torch.load(a / "seed0" / "mixstage" / "last.pt", weights_only=True)
-    wb = torch.load(b / "seed0" / "mixstage" / "last.pt", weights_only=True)
-    assert wa.keys() == wb.keys()
-    for k in wa:
-        assert torch.equal(wa[k], wb[k]), k
-
-
-def test_resume_equals_uninterrupted(ref20, corpus, truth, tmp_path):
+def test_resume_equals_uninterrupted(ref20, bench_corpus, truth, tmp_path):
     ref_out, res = ref20
     # 1) a finished 10-step run extended to 20 steps
     a = tmp_path / "a"
-    run_bench(corpus, model="mixstage", seeds=(0,), steps=10, out=a, truth=truth, **TINY)
-    extended = run_bench(corpus, model="mixstage", seeds=(0,), steps=20, out=a, truth=truth, **TINY)
+    run_bench(bench_corpus, model="mixstage", seeds=(0,), steps=10, out=a, truth=truth, **TINY)
+    extended = run_bench(bench_corpus, model="mixstage", seeds=(0,), steps=20, out=a, truth=truth, **TINY)
     assert _metrics(extended) == _metrics(res)  # includes the dev history at steps 15 and 20
-    _same_weights(a, ref_out)  # the final weights too (needs the restored Adam state to hold)
+    same_weights(a, ref_out)  # the final weights too (needs the restored Adam state to hold)
 
     # 2) a 20-step run killed after its step-10 checkpoint, then re-run
     b = tmp_path / "b"
@@ -174,15 +155,15 @@ def test_resume_equals_uninterrupted(ref20, corpus, truth, tmp_path):
             raise Stop
 
     with pytest.raises(Stop):
-        run_bench(corpus, model="mixstage", seeds=(0,), steps=20, out=b, progress=kill, truth=truth, **TINY)
+        run_bench(bench_corpus, model="mixstage", seeds=(0,), steps=20, out=b, progress=kill, truth=truth, **TINY)
     assert json.loads((b / "seed0" / "mixstage" / "state.json").read_text())["step"] == 10
-    resumed = run_bench(corpus, model="mixstage", seeds=(0,), steps=20, out=b, truth=truth, **TINY)
+    resumed = run_bench(bench_corpus, model="mixstage", seeds=(0,), steps=20, out=b, truth=truth, **TINY)
     assert _metrics(resumed) == _metrics(res)
-    _same_weights(b, ref_out)
+    same_weights(b, ref_out)
 
 
-def test_s2g_one_model_per_speaker(corpus, tmp_path):
-    res = run_bench(corpus, model="s2g", seeds=(0,), steps=4, out=tmp_path, **{**TINY, "eval_every": 2})
+def test_s2g_one_model_per_speaker(bench_corpus, tmp_path):
+    res = run_bench(bench_corpus, model="s2g", seeds=(0,), steps=4, out=tmp_path, **{**TINY, "eval_every": 2})
     for spk in SPEAKERS:
         run = tmp_path / "seed0" / f"s2g_{spk}"
         assert (run / "best.pt").is_file() and (run / "state.json").is_file()
@@ -199,12 +180,12 @@ def test_s2g_one_model_per_speaker(corpus, tmp_path):
     assert set(res["headline"]["s2g"]) == {"strongest_trivial", "shuffled_audio", "audio_permutation"}
 
 
-def test_render_run_writes_videos_and_plots(ref20, corpus, tmp_path):
+def test_render_run_writes_videos_and_plots(ref20, bench_corpus, tmp_path):
     import cv2
 
     from pats.bench import render_run
     out, _ = ref20
-    written = render_run(out, tmp_path / "render", corpus=corpus, windows=2)
+    written = render_run(out, tmp_path / "render", corpus=bench_corpus, windows=2)
     names = sorted(p.name for p in written)
     assert [n for n in names if n.endswith(".mp4")] and {"transfer_grid.png", "tsne.png", "dev_curves.png"} <= set(names)
     video = next(p for p in written if p.suffix == ".mp4")
@@ -230,11 +211,11 @@ def test_render_run_writes_videos_and_plots(ref20, corpus, tmp_path):
     assert "pooled_mean_pose" in page and "<th>model</th>" in page
 
 
-def test_suite_runs_the_sets_the_corpus_has_shares_the_classifier_and_writes_the_paper_layout(corpus, tmp_path):
+def test_suite_runs_the_sets_the_corpus_has_shares_the_classifier_and_writes_the_paper_layout(bench_corpus, tmp_path):
     from pats.bench import run_suite
     events = []
     tiny = {k: v for k, v in TINY.items() if k != "speakers"}
-    res = run_suite(corpus, "table2", models=["stage"], out=tmp_path, steps=4, seeds=(0,), progress=events.append,
+    res = run_suite(bench_corpus, "table2", models=["stage"], out=tmp_path, steps=4, seeds=(0,), progress=events.append,
                     **{**tiny, "eval_every": 2})
     # a 2-speaker corpus runs the 2-speaker set and the derived primary-arm pair; everything else is named
     assert [e["key"] for e in res["entries"]] == ["spk2", "primary_arm"]
@@ -335,10 +316,10 @@ def test_shuffled_audio_takes_another_intervals_audio_and_changes_the_output(ref
             == res["runs"]["mixstage"]["seed0"]["intervals"]["id"])
 
 
-def test_oracle_windows_are_cut_and_normalised_like_the_dataset(corpus, data):
+def test_oracle_windows_are_cut_and_normalised_like_the_dataset(bench_corpus, data):
     from pats.bench import POSE, windows_from_intervals
     from pats.corpus import Corpus
-    c = Corpus(corpus)
+    c = Corpus(bench_corpus)
     ids = data.splits["test"].window_table()["interval_id"].unique()
     own = {i: np.asarray(c.read(i, "pose/normalize")) for i in ids}
     # the corpus' own poses through the oracle's cutting and normalisation are the test windows, bit for bit
@@ -414,19 +395,19 @@ OFFICIAL_SPEAKERS = ["corden", "lec_cosmic", "corden|mirror"]
 
 
 @pytest.fixture(scope="module")
-def official(corpus, truth, tmp_path_factory):
+def official(bench_corpus, truth, tmp_path_factory):
     out = tmp_path_factory.mktemp("official")
     settings = {**TINY, "speakers": OFFICIAL_SPEAKERS, "eval_every": 2, "permutations": 3}
-    return out, run_bench(corpus, model="mixstage", seeds=(0,), steps=6, out=out, truth=truth,
+    return out, run_bench(bench_corpus, model="mixstage", seeds=(0,), steps=6, out=out, truth=truth,
                           protocol="official", **settings)
 
 
-def _strided(corpus, split, hop):
+def _strided(bench_corpus, split, hop):
     """The split's windows as the original loader cuts them, normalised with the run's statistics."""
     from pats.dataset import PATSDataset
     from pats.stats import compute_stats
-    stats = compute_stats(corpus, OFFICIAL_SPEAKERS, ("pose/normalize", "audio/log_mel_400"), split="train")
-    ds = PATSDataset(corpus, OFFICIAL_SPEAKERS, split=split, hop=hop, audio="strided", drop_joints="mixstage",
+    stats = compute_stats(bench_corpus, OFFICIAL_SPEAKERS, ("pose/normalize", "audio/log_mel_400"), split="train")
+    ds = PATSDataset(bench_corpus, OFFICIAL_SPEAKERS, split=split, hop=hop, audio="strided", drop_joints="mixstage",
                      stats=stats)
     return ds, np.asarray(stats["pose/normalize"][0], np.float64).reshape(-1)
 
@@ -440,7 +421,7 @@ def _pixels(ds, z):
     return out
 
 
-def test_official_protocol_selects_on_the_lowest_official_dev_spatialNorm(official, corpus):
+def test_official_protocol_selects_on_the_lowest_official_dev_spatialNorm(official, bench_corpus):
     from pats import metrics as pm
     from pats.models import checkpoint
     out, res = official
@@ -451,7 +432,7 @@ def test_official_protocol_selects_on_the_lowest_official_dev_spatialNorm(offici
     lowest = min(sel["history"], key=lambda h: h["dev"])
     assert sel["best_step"] == lowest["step"] and sel["best_dev"] == lowest["dev"]
     # the recorded value is the official dev pass: hop-5 strided dev windows, one call per shuffled batch
-    dev, mean = _strided(corpus, "dev", 5)
+    dev, mean = _strided(bench_corpus, "dev", 5)
     items = [dev[i] for i in range(len(dev))]
     model = checkpoint.load(out / "seed0" / "mixstage" / "best")
     pred = model.generate(torch.stack([it["audio/log_mel_400"] for it in items]),
@@ -478,13 +459,13 @@ def test_official_transfer_goes_to_the_next_speaker(official):
     assert res["config"]["transfer_pairs"] == "(s + 1) mod N"
 
 
-def test_official_scores_are_the_metrics_of_the_interval_joined_generations(official, corpus):
+def test_official_scores_are_the_metrics_of_the_interval_joined_generations(official, bench_corpus):
     from pats import metrics as pm
     from pats.bench import EXPRESSIVE_METRICS
     from pats.models import checkpoint
     from pats.models.priors import compute_priors
     out, res = official
-    test, mean = _strided(corpus, "test", None)
+    test, mean = _strided(bench_corpus, "test", None)
     table = test.window_table()
     model = checkpoint.load(out / "seed0" / "mixstage" / "best")
     joined, windowed, gts, sizes, speakers = [], [], [], [], []
@@ -499,7 +480,7 @@ def test_official_scores_are_the_metrics_of_the_interval_joined_generations(offi
         speakers.append(rows["speaker"].iloc[0])
     assert max(sizes) > 64 and not np.allclose(np.concatenate(joined), np.concatenate(windowed))
     assert sizes == [64 * n for n in table.groupby("interval_id", sort=False).size()]
-    priors = compute_priors(corpus, OFFICIAL_SPEAKERS, M=8)
+    priors = compute_priors(bench_corpus, OFFICIAL_SPEAKERS, M=8)
     seed0 = res["runs"]["mixstage"]["seed0"]
     for spk, got in [("pooled", seed0["pooled"])] + list(seed0["per_speaker"].items()):
         k = [i for i, s in enumerate(speakers) if spk in ("pooled", s)]
@@ -524,7 +505,7 @@ def test_official_scores_are_the_metrics_of_the_interval_joined_generations(offi
     assert "spatialNorm" in (out / "table.md").read_text() and "(s + 1) mod N" in (out / "table.md").read_text()
 
 
-def test_a_run_folder_is_not_resumed_under_another_protocol(ref20, official, corpus, truth):
+def test_a_run_folder_is_not_resumed_under_another_protocol(ref20, official, bench_corpus, truth):
     from click.testing import CliRunner
 
     from pats_cli.main import main
@@ -533,16 +514,16 @@ def test_a_run_folder_is_not_resumed_under_another_protocol(ref20, official, cor
     assert paper["config"]["protocol"] == "paper"
     before = (paper_out / "results.json").read_bytes()
     with pytest.raises(ValueError, match=r"made under protocol 'paper'; it is not resumed under protocol 'official'"):
-        run_bench(corpus, model="mixstage", seeds=(0,), steps=20, out=paper_out, truth=truth, protocol="official",
+        run_bench(bench_corpus, model="mixstage", seeds=(0,), steps=20, out=paper_out, truth=truth, protocol="official",
                   **TINY)
     with pytest.raises(ValueError, match=r"made under protocol 'official'"):
-        run_bench(corpus, model="mixstage", seeds=(0,), steps=6, out=official_out, protocol="paper",
+        run_bench(bench_corpus, model="mixstage", seeds=(0,), steps=6, out=official_out, protocol="paper",
                   **{**TINY, "speakers": OFFICIAL_SPEAKERS})
-    result = CliRunner().invoke(main, ["bench", "--corpus", str(corpus), "--speakers", ",".join(SPEAKERS),
+    result = CliRunner().invoke(main, ["bench", "--corpus", str(bench_corpus), "--speakers", ",".join(SPEAKERS),
                                        "--steps", "20", "--out", str(paper_out), "--protocol", "official"])
     assert result.exit_code == 1 and "made under protocol 'paper'" in result.output
     assert "Traceback" not in result.output
     assert (paper_out / "results.json").read_bytes() == before
     with pytest.raises(ValueError, match="selects on dev spatialNorm"):
-        run_bench(corpus, model="mixstage", seeds=(0,), steps=6, out=official_out, protocol="official",
+        run_bench(bench_corpus, model="mixstage", seeds=(0,), steps=6, out=official_out, protocol="official",
                   select="pck", **{**TINY, "speakers": OFFICIAL_SPEAKERS})

@@ -25,7 +25,7 @@ from pats.samplers import BalancedBatchSampler, DistributedWindowSampler
 from pats.speakers import PATS_SPEAKERS, speaker_id
 from pats.synth import synthesize
 
-from conftest import assert_valid
+from helpers import assert_valid
 
 
 # ------------------------------------------------------------------------------------------ sources

@@ -16,7 +16,8 @@ from pats.bench import run_bench
 from pats.dataset import PATSDataset
 from pats.samplers import BalancedBatchSampler
 
-from test_bench import SPEAKERS, _same_weights, corpus  # noqa: F401  (corpus: the 2-speaker, 2-minute fixture)
+from helpers import BENCH_SPEAKERS as SPEAKERS
+from helpers import same_weights
 
 REPO = Path(__file__).resolve().parents[1]
 BATCH, EVERY, FIRST, STEPS = 8, 6, 12, 18
@@ -47,8 +48,8 @@ def _losses(out) -> list[dict]:
     return json.loads((out / "seed0" / "mixstage" / "state.json").read_text())["losses"]
 
 
-def test_rank_shares_make_up_the_global_batch(corpus):  # noqa: F811
-    ds = PATSDataset(corpus, SPEAKERS, split="train", modalities=("pose/normalize",), hop=5)
+def test_rank_shares_make_up_the_global_batch(bench_corpus):  # noqa: F811
+    ds = PATSDataset(bench_corpus, SPEAKERS, split="train", modalities=("pose/normalize",), hop=5)
     one = list(BalancedBatchSampler(ds, BATCH, seed=3))
     shares = [list(BalancedBatchSampler(ds, BATCH, seed=3, num_replicas=2, rank=r)) for r in (0, 1)]
     for batch, a, b in zip(one, *shares):
@@ -75,19 +76,19 @@ def test_ranks_draw_the_per_window_noise_one_process_draws():
 
 
 @pytest.fixture(scope="module")
-def single(corpus, ddp):  # noqa: F811
+def single(bench_corpus, ddp):  # noqa: F811
     """One process, the same global batch; it shares the torchrun run's speaker classifier."""
     out = ddp.parent / "single"
-    run_bench(corpus, model="mixstage", speakers=SPEAKERS, seeds=(0,), steps=STEPS, batch_size=BATCH,
+    run_bench(bench_corpus, model="mixstage", speakers=SPEAKERS, seeds=(0,), steps=STEPS, batch_size=BATCH,
               eval_every=EVERY, out=out, classifier_dir=ddp / "classifier")
     return _losses(out)
 
 
 @pytest.fixture(scope="module")
-def ddp(corpus, tmp_path_factory):  # noqa: F811
+def ddp(bench_corpus, tmp_path_factory):  # noqa: F811
     """`pats bench` under torchrun, 2 gloo ranks, FIRST steps."""
     out = tmp_path_factory.mktemp("dist") / "ddp"
-    stdout = _torchrun(corpus, out, FIRST)
+    stdout = _torchrun(bench_corpus, out, FIRST)
     assert stdout.count("results:") == 1  # rank 0 alone reports
     return out
 
@@ -113,11 +114,11 @@ def test_torchrun_two_ranks_match_one_process(ddp, single):
 
 
 @pytest.fixture(scope="module")
-def resumed(corpus, ddp):  # noqa: F811
+def resumed(bench_corpus, ddp):  # noqa: F811
     """A copy of the FIRST-step run extended to STEPS by a second torchrun."""
     out = ddp.parent / "resumed"
     shutil.copytree(ddp, out)
-    _torchrun(corpus, out, STEPS)  # continues from the step-12 checkpoint
+    _torchrun(bench_corpus, out, STEPS)  # continues from the step-12 checkpoint
     return out
 
 
@@ -129,7 +130,7 @@ def test_torchrun_resumes_a_distributed_run(ddp, resumed, single):
 
 
 @pytest.mark.slow
-def test_resumed_distributed_run_equals_an_uninterrupted_one(corpus, resumed, tmp_path):  # noqa: F811
-    _torchrun(corpus, tmp_path, STEPS)
+def test_resumed_distributed_run_equals_an_uninterrupted_one(bench_corpus, resumed, tmp_path):  # noqa: F811
+    _torchrun(bench_corpus, tmp_path, STEPS)
     assert _losses(tmp_path) == _losses(resumed)
-    _same_weights(tmp_path, resumed)
+    same_weights(tmp_path, resumed)

@@ -19,8 +19,8 @@ from pats.ingest import ingest
 from pats.validate import validate
 
 import rawcorpus as rc
-from conftest import assert_valid
-from test_ingest import _tree
+from helpers import assert_valid
+from helpers import tree
 
 SHARD_SECONDS = 4.0  # two intervals a shard: 18 shards
 
@@ -111,7 +111,7 @@ def test_kill_9_of_a_worker_stops_the_run_with_a_message_and_a_rerun_completes(r
     assert {p.file for p in validate(out).problems} == {"manifest.csv", "corpus.json"}
     result = subprocess.run(_cmd(raw, out), capture_output=True, text=True, check=True)
     assert f"{len(kept)} already complete (resumed)" in result.stdout
-    assert _tree(out) == _tree(reference)
+    assert tree(out) == tree(reference)
     assert_valid(out)
 
 

@@ -13,7 +13,7 @@ from pats import executors
 from pats.executors import ExecutorError, dask_address, dask_map
 from pats.ingest import ingest
 
-from test_ingest import _tree, corpus, raw  # noqa: F401  (the faulty raw corpus and its local jobs=1 corpus)
+from helpers import tree
 
 NO_DASK = "dask.distributed is not installed (pip install 'pats[dask]')"
 
@@ -26,19 +26,19 @@ def cluster():
         yield c
 
 
-def test_a_dask_cluster_writes_the_same_corpus_as_one_local_job(raw, corpus, cluster, tmp_path):
-    out, local = corpus
-    summary = ingest(raw, tmp_path / "dask", executor=cluster.scheduler_address)  # tcp://127.0.0.1:PORT
-    assert _tree(out) == _tree(tmp_path / "dask")
+def test_a_dask_cluster_writes_the_same_corpus_as_one_local_job(faulty_raw, faulty_corpus, cluster, tmp_path):
+    out, local = faulty_corpus
+    summary = ingest(faulty_raw, tmp_path / "dask", executor=cluster.scheduler_address)  # tcp://127.0.0.1:PORT
+    assert tree(out) == tree(tmp_path / "dask")
     assert (summary.ok, summary.partial, summary.rejected) == (local.ok, local.partial, local.rejected)
 
 
-def test_the_cli_takes_a_dask_url(raw, corpus, cluster, tmp_path):
-    out, _ = corpus
+def test_the_cli_takes_a_dask_url(faulty_raw, faulty_corpus, cluster, tmp_path):
+    out, _ = faulty_corpus
     url = cluster.scheduler_address.replace("tcp://", "dask://")
-    result = CliRunner().invoke(main, ["ingest", str(raw), str(tmp_path / "cli"), "--executor", url])
+    result = CliRunner().invoke(main, ["ingest", str(faulty_raw), str(tmp_path / "cli"), "--executor", url])
     assert result.exit_code == 0, result.output
-    assert _tree(out) == _tree(tmp_path / "cli")
+    assert tree(out) == tree(tmp_path / "cli")
 
 
 @pytest.mark.parametrize("bad", ["dask://host", "spark://host:8786", "dask://host:port", "host:8786", "dask://h:1/x"])

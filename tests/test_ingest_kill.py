@@ -9,8 +9,8 @@ import h5py
 from pats.ingest import ingest
 
 import rawcorpus as rc
-from conftest import assert_valid
-from test_ingest import _tree
+from helpers import assert_valid
+from helpers import tree
 
 
 def test_kill_during_ingest_then_resume_equals_an_uninterrupted_run(tmp_path):
@@ -38,5 +38,5 @@ def test_kill_during_ingest_then_resume_equals_an_uninterrupted_run(tmp_path):
             assert "index.json" in f
     result = subprocess.run(cmd, capture_output=True, text=True, check=True)
     assert "already complete (resumed)" in result.stdout
-    assert _tree(out) == _tree(reference)
+    assert tree(out) == tree(reference)
     assert_valid(out)

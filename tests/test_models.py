@@ -9,20 +9,7 @@ import pats.models as pm
 from pats.models import checkpoint
 from pats.models.choices import CHOICES
 
-T, F_POSE, N_MELS = 64, 96, 64
-GAN_MODELS = ["mixstage", "stage", "cmixgan", "s2g", "munit"]
-TINY = {"scale": 1 / 16}
-
-
-def make_batch(B=4, n_speakers=3, M=8, audio_rows=64, seed=0):
-    g = torch.Generator().manual_seed(seed)
-    return {
-        "audio/log_mel_400": torch.randn(B, audio_rows, N_MELS, generator=g),
-        "pose/normalize": torch.randn(B, T, F_POSE, generator=g),
-        "style": torch.arange(B) % n_speakers,
-        "cluster": torch.randint(0, M, (B, T), generator=g),
-    }
-
+from helpers import F_POSE, GAN_MODELS, TINY, T, make_batch, tiny
 
 def calibrate_bn(m, b, n=30):
     """Train-mode forward passes so that BN running statistics match the activations (as after training)."""
@@ -33,11 +20,6 @@ def calibrate_bn(m, b, n=30):
     with torch.no_grad():
         for _ in range(n):
             m.fake(b)
-
-
-def tiny(name, **kw):
-    n = kw.pop("n_speakers", 25 if name == "classifier" else 3)
-    return pm.build(name, preset="cpu", n_speakers=n, **{**TINY, **kw})
 
 
 @pytest.mark.parametrize("name", GAN_MODELS)

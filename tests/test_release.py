@@ -18,7 +18,7 @@ from pats.release import (
 
 from pats.validate import validate
 
-from conftest import assert_valid
+from helpers import assert_valid
 
 REAL = "processed/noah/cmu0000033570.h5"
 IID = "cmu0000033570"

@@ -8,7 +8,7 @@ from pats.ingest import ingest
 from pats.splits import SplitError, by_ratio, split
 
 import rawcorpus as rc
-from conftest import assert_valid
+from helpers import assert_valid
 
 
 @pytest.fixture(scope="module")

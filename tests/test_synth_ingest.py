@@ -11,7 +11,7 @@ from pats import skeleton as sk
 from pats.ingest import ingest
 from pats.synth import synthesize
 
-from conftest import assert_valid
+from helpers import assert_valid
 
 
 @pytest.fixture(scope="module")

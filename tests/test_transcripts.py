@@ -12,65 +12,7 @@ import pytest
 
 from pats.transcripts import NON_WORDS, TranscriptError, Words, read_words
 
-
-# ---------------------------------------------------------------- writers used by the tests
-
-def _q(s: str) -> str:
-    return '"' + s.replace('"', '""') + '"'
-
-
-def _tiers_with_silence(words: list[tuple[str, float, float]], xmax: float) -> list[tuple[float, float, str]]:
-    """Intervals tiling [0, xmax] as Praat requires: the words, with empty intervals in the gaps."""
-    out, t = [], 0.0
-    for w, a, b in words:
-        if a > t:
-            out.append((t, a, ""))
-        out.append((a, b, w))
-        t = b
-    if xmax > t:
-        out.append((t, xmax, ""))
-    return out
-
-
-def write_long_textgrid(path: Path, tiers: list[tuple[str, str, list]], xmax: float, encoding: str = "utf-8") -> None:
-    """tiers: (class, name, items); items are (xmin, xmax, text) for intervals, (time, mark) for points."""
-    lines = ['File type = "ooTextFile"', 'Object class = "TextGrid"', "", "xmin = 0 ", f"xmax = {xmax!r} ",
-             "tiers? <exists> ", f"size = {len(tiers)} ", "item []: "]
-    for k, (cls, name, items) in enumerate(tiers, 1):
-        lines += [f"    item [{k}]:", f"        class = {_q(cls)} ", f"        name = {_q(name)} ",
-                  "        xmin = 0 ", f"        xmax = {xmax!r} "]
-        if cls == "IntervalTier":
-            lines.append(f"        intervals: size = {len(items)} ")
-            for i, (a, b, text) in enumerate(items, 1):
-                lines += [f"        intervals [{i}]:", f"            xmin = {a!r} ", f"            xmax = {b!r} ",
-                          f"            text = {_q(text)} "]
-        else:
-            lines.append(f"        points: size = {len(items)} ")
-            for i, (t, mark) in enumerate(items, 1):
-                lines += [f"        points [{i}]:", f"            number = {t!r} ", f"            mark = {_q(mark)} "]
-    path.write_bytes(("\n".join(lines) + "\n").encode(encoding))
-
-
-def write_short_textgrid(path: Path, tiers: list[tuple[str, str, list]], xmax: float, encoding: str = "utf-8") -> None:
-    lines = ['File type = "ooTextFile"', 'Object class = "TextGrid"', "", "0", repr(xmax), "<exists>", str(len(tiers))]
-    for cls, name, items in tiers:
-        lines += [_q(cls), _q(name), "0", repr(xmax), str(len(items))]
-        for item in items:
-            lines += [repr(v) if isinstance(v, float) else _q(v) for v in item]
-    path.write_bytes(("\n".join(lines) + "\n").encode(encoding))
-
-
-def write_csv(path: Path, words: list[tuple[str, float, float]], header: str = "Word,Start,End") -> None:
-    def field(w: str) -> str:
-        return '"' + w.replace('"', '""') + '"' if any(c in w for c in ',"\n') else w
-    path.write_text(header + "\n" + "".join(f"{field(w)},{a!r},{b!r}\n" for w, a, b in words), encoding="utf-8")
-
-
-def write_gentle(path: Path, words: list[tuple[str, float, float]]) -> None:
-    doc = {"transcript": " ".join(w for w, _, _ in words),
-           "words": [{"alignedWord": w.lower(), "case": "success", "word": w, "start": a, "end": b, "phones": []}
-                     for w, a, b in words]}
-    path.write_text(json.dumps(doc, indent=2), encoding="utf-8")
+from wordfiles import tiers_with_silence, write_csv, write_gentle, write_long_textgrid, write_short_textgrid
 
 
 def _norm(word: str) -> str:
@@ -147,7 +89,7 @@ def test_real_gentle_words_round_trip_through_every_format(shared_data: Path, tm
 
 def _write_all(tmp_path: Path, words: list[tuple[str, float, float]], xmax: float = SAMPLE_XMAX) -> list[Path]:
     """The words as long and short TextGrids (UTF-8, UTF-16 with a BOM, UTF-16-BE without), CSV and Gentle JSON."""
-    intervals = _tiers_with_silence(words, xmax)
+    intervals = tiers_with_silence(words, xmax)
     tiers = [("TextTier", "beats", [(0.7, "b"), (2.2, "")]), ("IntervalTier", "phones", [(0.0, xmax, "x")]),
              ("IntervalTier", "Words", intervals)]
     paths = []
@@ -178,7 +120,7 @@ def test_doubled_quotes_and_multiline_labels_in_textgrid(tmp_path: Path) -> None
     # single words around the two multi-word labels, so the tier is not one of utterances (test_word_tiers.py)
     words = [("one", 0.0, 0.1), ('a ""quoted"" one', 0.1, 0.2), ("two\nlines", 0.3, 0.4), ("x", 0.5, 0.6),
              ("y", 0.6, 0.7)]
-    write_short_textgrid(tmp_path / "q.TextGrid", [("IntervalTier", "words", _tiers_with_silence(words, 1.0))], 1.0)
+    write_short_textgrid(tmp_path / "q.TextGrid", [("IntervalTier", "words", tiers_with_silence(words, 1.0))], 1.0)
     assert read_words(tmp_path / "q.TextGrid").word.tolist() == ["one", 'a ""quoted"" one', "two\nlines", "x", "y"]
 
 

@@ -17,8 +17,8 @@ from pats.rejects import ACTIONS, CODES
 from pats.transcripts import TranscriptError, read_words
 
 import rawcorpus as rc
-from conftest import assert_valid
-from test_transcripts import write_long_textgrid, write_short_textgrid
+from helpers import assert_valid
+from wordfiles import write_long_textgrid, write_short_textgrid
 
 Tier = tuple[str, str, list]
 
