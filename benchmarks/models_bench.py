@@ -72,11 +72,17 @@ def flops_of(fn):
     return fc.get_total_flops()
 
 
+def _m(name, args):
+    """--M for the models that have mixture components (the others take no M)."""
+    from pats.models.config import settable
+    return {"M": args.M} if "M" in settable(name) else {}
+
+
 def meta_step_flops(name, n_spk, args, phase):
     """FLOPs of one training step's forward + backward (no optimizer) on the meta device: no compute."""
     import torch.nn.functional as F
     from pats.models.base import gan_loss
-    m = pm.build(name, preset="paper", n_speakers=n_spk, M=args.M, device="meta")
+    m = pm.build(name, preset="paper", n_speakers=n_spk, device="meta", **_m(name, args))
     m._rng = torch.Generator()
     b = batch(args.batch, n_spk, args.M, args.audio_rows, "meta")
     m.train()
@@ -86,7 +92,7 @@ def meta_step_flops(name, n_spk, args, phase):
             F.cross_entropy(m(b["pose/normalize"]), b["style"]).backward()
             return
         terms, fake = m.g_losses(b)
-        (sum(terms.values()) + gan_loss(m.config["gan"], m.D(m.d_input(fake)), 1.0)).backward()
+        (sum(terms.values()) + gan_loss(m.config.gan, m.D(m.d_input(fake)), 1.0)).backward()
     return flops_of(step)
 
 
@@ -104,7 +110,7 @@ def timed(fn, device, reps):
 
 def bench(name, preset, args, peak):
     n_spk = 25 if name == "classifier" else (1 if name in ("s2g", "cmixgan") else args.speakers)
-    m = pm.build(name, preset=preset, n_speakers=n_spk, M=args.M, device=args.device)
+    m = pm.build(name, preset=preset, n_speakers=n_spk, device=args.device, **_m(name, args))
     b = batch(args.batch, n_spk, args.M, args.audio_rows, args.device)
     n_params = pm.count_parameters(m)
     out = {"model": name, "preset": preset, "params": n_params, "batch": args.batch}

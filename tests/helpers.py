@@ -50,5 +50,5 @@ def make_batch(B=4, n_speakers=3, M=8, audio_rows=64, seed=0):
 
 
 def tiny(name, **kw):
-    n = kw.pop("n_speakers", 25 if name == "classifier" else 3)
+    n = kw.pop("n_speakers", 25 if name == "classifier" else 1 if name == "cmixgan" else 3)
     return pm.build(name, preset="cpu", n_speakers=n, **{**TINY, **kw})

@@ -111,10 +111,10 @@ def test_build_selects_the_geometry(name):
     for kw, geometry, pad in [({"official": True}, "wide", (1, 3)), ({}, "wide", (1, 3)),
                               ({"audio_layer8": "narrow"}, "narrow", (1, 0)),
                               ({"official": True, "audio_layer8": "narrow"}, "narrow", (1, 0))]:
-        m = pm.build(name, n_speakers=3, **TINY, **kw)
-        assert m.config["audio_layer8"] == geometry
+        m = pm.build(name, n_speakers=1 if name == "cmixgan" else 3, **TINY, **kw)
+        assert m.config.audio_layer8 == geometry
         assert m.audio_enc.net[7].conv.padding == pad
-    assert pm.settings_for(name, official=True)["audio_layer8"] == "wide"
+    assert pm.config_for(name, official=True).audio_layer8 == "wide"
 
 
 def _weights(path):
@@ -136,7 +136,7 @@ def test_checkpoint_loads_into_the_other_geometry(tmp_path):
     back = tiny("mixstage", official=True)
     back.load_state_dict(_weights(tmp_path / "narrow.pt"), strict=True)
     assert torch.equal(back.generate(a, style), wide.generate(a, style))
-    assert checkpoint.load(tmp_path / "wide").config["audio_layer8"] == "wide"
+    assert checkpoint.load(tmp_path / "wide").config.audio_layer8 == "wide"
     assert checkpoint.load(tmp_path / "narrow").audio_enc.net[7].conv.padding == (1, 0)
 
 
@@ -147,4 +147,4 @@ def test_checkpoint_from_before_the_setting_loads_as_narrow(tmp_path):
     del meta["config"]["audio_layer8"]
     js.write_text(json.dumps(meta))
     old = checkpoint.load(tmp_path / "old")
-    assert old.config["audio_layer8"] == "narrow" and old.audio_enc.net[7].conv.padding == (1, 0)
+    assert old.config.audio_layer8 == "narrow" and old.audio_enc.net[7].conv.padding == (1, 0)

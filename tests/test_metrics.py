@@ -195,8 +195,9 @@ def test_inception_score_one_split_vs_ten():
 def test_classifier_probs_runs_the_speaker_classifier():
     torch = pytest.importorskip("torch")
     from pats.models.classifier import SpeakerClassifier
+    from pats.models.config import ClassifierConfig
     torch.manual_seed(0)
-    model = SpeakerClassifier(n_speakers=3, widths=(8, 8, 8, 8, 8))
+    model = SpeakerClassifier(ClassifierConfig(n_speakers=3, widths=(8, 8, 8, 8, 8)))
     x = np.random.default_rng(0).normal(size=(5, 64, 96)).astype(np.float32)
     probs = m.classifier_probs(model, x, batch_size=2)
     assert probs.shape == (5, 3) and np.allclose(probs.sum(1), 1)
@@ -211,8 +212,9 @@ def test_inception_score_with_a_float64_classifier_matches_float32():
     import copy
 
     from pats.models.classifier import SpeakerClassifier
+    from pats.models.config import ClassifierConfig
     torch.manual_seed(0)
-    model = SpeakerClassifier(n_speakers=3, widths=(8, 8, 8, 8, 8))
+    model = SpeakerClassifier(ClassifierConfig(n_speakers=3, widths=(8, 8, 8, 8, 8)))
     x = np.random.default_rng(1).normal(size=(6, 64, 96))
     p32 = m.classifier_probs(model, x.astype(np.float32))
     model64 = copy.deepcopy(model).double()  # the official code runs in float64

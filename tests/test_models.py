@@ -70,7 +70,7 @@ def test_gradients_reach_every_parameter(name, official):
     m.train_step(b, phase="d")
     assert all(p.grad is not None for p in m.D.parameters())
     d_zero = [n for n, p in m.D.named_parameters() if not p.grad.abs().sum() > 0]
-    if m.config["gan"] == "l1":  # sign gradients of the last bias can cancel exactly: |s - 1| + |s - 0|
+    if m.config.gan == "l1":  # sign gradients of the last bias can cancel exactly: |s - 1| + |s - 0|
         d_zero = [n for n in d_zero if n != "net.4.bias"]
     assert not d_zero
     m.train_step(b, phase="g")
@@ -213,6 +213,51 @@ def test_save_load_identical(tmp_path, name):
         assert torch.equal(m.generate(a, b["style"]), m2.generate(a, b["style"]))
 
 
+def test_a_setting_the_model_has_not_is_an_error_naming_its_settings():
+    with pytest.raises(ValueError, match=r"s2g has no setting M; its settings: .*\bgan\b"):
+        pm.build("s2g", M=8)
+    with pytest.raises(ValueError, match=r"mixstage has no setting gann"):
+        pm.build("mixstage", gann="l1")
+    with pytest.raises(ValueError, match=r"stage has no setting M \(M is fixed at 1\)"):
+        pm.build("stage", M=8)
+    with pytest.raises(ValueError, match=r"s2g has no setting d_input \(d_input is fixed at 'velocity'\)"):
+        pm.build("s2g", d_input="pose")
+    with pytest.raises(ValueError, match=r"mixstage: joint is one of 'loss', 'curriculum', not 'lossy'"):
+        pm.build("mixstage", joint="lossy")
+    # the fixed value itself is accepted, as bench passes n_speakers=1 to every single-speaker model
+    assert pm.build("cmixgan", n_speakers=1, **TINY).config.n_speakers == 1
+    assert pm.build("stage", n_speakers=2, **TINY).config.M == 1
+
+
+def test_every_config_field_default_is_the_documented_one():
+    from pats.models.config import CONFIGS
+    for name, cls in CONFIGS.items():
+        c = cls()
+        assert c.preset == "paper" and c.scale == 1.0 and c.official is False, name
+    assert CONFIGS["mixstage"]().d_input == "pose" and CONFIGS["s2g"]().d_input == "velocity"
+    assert CONFIGS["munit"]().d_input == "pose" and CONFIGS["munit"]().mlp_dim == 256
+    assert pm.config_for("munit", preset="cpu").mlp_dim == 32  # 256 x 1/8
+    # the cpu preset scales every width field of a model, and only those it has
+    cpu, paper = pm.config_for("mixstage", preset="cpu"), pm.config_for("mixstage", preset="paper")
+    assert (cpu.width, cpu.ndf, cpu.audio_widths, cpu.M, cpu.style_dim) == (32, 8, (8, 16, 32), 8, 10)
+    assert (paper.width, paper.pose_widths) == (256, (64, 64, 128, 128, 256, 256))
+
+
+def test_a_checkpoint_from_before_the_typed_configs_loads(tmp_path):
+    m = tiny("s2g", n_speakers=1)
+    pt, js = checkpoint.save(m, tmp_path / "ck")
+    meta = json.loads(js.read_text())
+    # the old format: every model's width keys, the model's name, no fixed-field knowledge
+    meta["config"].update(name="s2g", pose_widths=[4, 4], style_widths=[4, 4], widths=[4], munit_dim=4)
+    js.write_text(json.dumps(meta))
+    old = checkpoint.load(tmp_path / "ck")
+    assert old.config == m.config
+    meta["config"]["frobnicate"] = 3
+    js.write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match=r"ck\.json: not a config of s2g .*frobnicate"):
+        checkpoint.load(tmp_path / "ck")
+
+
 @pytest.mark.parametrize("name", GAN_MODELS)
 def test_seed_determinism(name):
     b = make_batch()
@@ -252,13 +297,20 @@ def test_mixstage_needs_labels():
 
 
 def test_choices_documented():
+    from pats.models.choices import SETTINGS
+    from pats.models.config import default, settable
     for key, c in CHOICES.items():
-        assert {"paper", "code", "default", "models"} <= set(c)
+        assert {"paper", "code", "models"} <= set(c)
+        # a setting's default lives in the model's config; fixed behaviour says which the toolkit has
+        assert ("default" in c) == (key not in SETTINGS and key not in settable("classifier") + ("cmixgan_M",))
+    for key in SETTINGS:  # the defaults follow the paper, or the code where the paper is silent
+        c = CHOICES[key]
+        assert default("mixstage", key) == (c["paper"] if c["paper"] is not None else c["code"]), key
     off = pm.build("mixstage", n_speakers=3, official=True, **TINY).config
-    assert off["gan"] == "l1" and off["mixture"] == "soft" and off["joint"] == "curriculum"
-    assert off["d_input"] == "velocity" and off["gan_lambda"] == "ramp"
+    assert off.gan == "l1" and off.mixture == "soft" and off.joint == "curriculum"
+    assert off.d_input == "velocity" and off.gan_lambda == "ramp"
     d = pm.build("mixstage", n_speakers=3, **TINY).config
-    assert d["gan"] == "log" and d["mixture"] == "onehot" and d["joint"] == "loss" and d["d_input"] == "pose"
+    assert d.gan == "log" and d.mixture == "onehot" and d.joint == "loss" and d.d_input == "pose"
 
 
 def test_gan_lambda_ramp():

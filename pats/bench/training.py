@@ -150,7 +150,7 @@ def train_run(build_model, data, run_speakers, run_dir, seed, steps, eval_every,
                  "dev_sign": "true"}
     elif state.get("protocol", "paper") != data.protocol:
         raise ValueError(_protocol_message(run_dir / "state.json", state.get("protocol", "paper"), data.protocol))
-    M = int(model.config.get("M", 1) or 1)
+    M = int(getattr(model.config, "M", 1) or 1)
     with distributed.main_first():  # rank 0 fits and caches the k-means priors
         pri = data.priors(M) if M > 1 and model.name in ("mixstage", "cmixgan") else None
     train_step = distributed.replicate(model, bs)

@@ -16,15 +16,19 @@ the loss functions retained"; the adaptation below is ours (docs/models.md):
 """
 from __future__ import annotations
 
+from typing import Any, cast
+
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from .base import AUDIO_KEY, POSE_KEY, GANModel, default_n_frames
+from .base import GANModel, default_n_frames
+from .config import MUNITConfig
 
 
-def _conv(cin, cout, k, s=1, norm="in", act="relu"):
-    layers = [nn.ReflectionPad1d((k - s) // 2 if s > 1 else k // 2), nn.Conv1d(cin, cout, k, s)]
+def _conv(cin: int, cout: int, k: int, s: int = 1, norm: str | None = "in", act: str | None = "relu") -> nn.Sequential:
+    """Reflect padding, conv k (stride s), optional InstanceNorm ('in') or LayerNorm ('ln'), optional ReLU."""
+    layers: list[nn.Module] = [nn.ReflectionPad1d((k - s) // 2 if s > 1 else k // 2), nn.Conv1d(cin, cout, k, s)]
     if norm == "in":
         layers.append(nn.InstanceNorm1d(cout, affine=False))
     elif norm == "ln":
@@ -35,20 +39,23 @@ def _conv(cin, cout, k, s=1, norm="in", act="relu"):
 
 
 class ResBlock(nn.Module):
-    def __init__(self, c, norm="in"):
+    """Two k3 convs with a skip; with ``norm='adain'`` their norm is AdaIN with ``params`` set by the Decoder."""
+
+    def __init__(self, c: int, norm: str = "in") -> None:
         super().__init__()
         self.a = _conv(c, c, 3, norm=norm if norm != "adain" else None)
         self.b = _conv(c, c, 3, norm=norm if norm != "adain" else None, act=None)
         self.adain = norm == "adain"
-        self.params = None  # (B, 4C) for AdaIN: w1, b1, w2, b2
+        self.params: torch.Tensor | None = None  # (B, 4C) for AdaIN: w1, b1, w2, b2
 
-    def _ad(self, x, w, b):
+    def _ad(self, x: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
         return F.instance_norm(x) * w[..., None] + b[..., None]
 
-    def forward(self, x):
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, C, T) -> (B, C, T)."""
         if not self.adain:
             return x + self.b(self.a(x))
-        w1, b1, w2, b2 = self.params.chunk(4, dim=1)
+        w1, b1, w2, b2 = cast(torch.Tensor, self.params).chunk(4, dim=1)  # set by Decoder.forward
         h = self.a[1](self.a[0](x))
         h = F.relu(self._ad(h, w1, b1))
         h = self.b[1](self.b[0](h))
@@ -56,21 +63,26 @@ class ResBlock(nn.Module):
 
 
 class ContentEncoder(nn.Module):
-    def __init__(self, cin, dim=64, n_down=2, n_res=4):
+    """MUNIT's content encoder: conv k7, ``n_down`` stride-2 convs, ``n_res`` residual blocks (InstanceNorm)."""
+
+    def __init__(self, cin: int, dim: int = 64, n_down: int = 2, n_res: int = 4) -> None:
         super().__init__()
-        layers = [_conv(cin, dim, 7)]
+        layers: list[nn.Module] = [_conv(cin, dim, 7)]
         for _ in range(n_down):
             layers.append(_conv(dim, 2 * dim, 4, 2))
             dim *= 2
         layers += [ResBlock(dim) for _ in range(n_res)]
         self.net, self.out_dim = nn.Sequential(*layers), dim
 
-    def forward(self, x):
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, cin, T) -> content (B, out_dim, T / 2 ** n_down)."""
         return self.net(x)
 
 
 class StyleEncoder(nn.Module):
-    def __init__(self, cin, dim=64, style_dim=8, n_down=4):
+    """MUNIT's style encoder: conv k7, ``n_down`` stride-2 convs (no norm), global average pool, 1x1 conv."""
+
+    def __init__(self, cin: int, dim: int = 64, style_dim: int = 8, n_down: int = 4) -> None:
         super().__init__()
         layers = [_conv(cin, dim, 7, norm=None)]
         for i in range(n_down):
@@ -80,29 +92,34 @@ class StyleEncoder(nn.Module):
         self.net = nn.Sequential(*layers)
         self.out = nn.Conv1d(dim, style_dim, 1)
 
-    def forward(self, x):
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, cin, T) -> style code (B, style_dim)."""
         return self.out(self.net(x).mean(-1, keepdim=True)).squeeze(-1)
 
 
 class Decoder(nn.Module):
-    def __init__(self, dim, out_feats=96, style_dim=8, mlp_dim=256, n_up=2, n_res=4):
+    """MUNIT's decoder: AdaIN residual blocks (parameters from an MLP on the style code), ``n_up`` x2 upsamplings."""
+
+    def __init__(self, dim: int, out_feats: int = 96, style_dim: int = 8, mlp_dim: int = 256, n_up: int = 2,
+                 n_res: int = 4) -> None:
         super().__init__()
         self.res = nn.ModuleList([ResBlock(dim, "adain") for _ in range(n_res)])
-        ups = []
+        ups: list[nn.Module] = []
         for _ in range(n_up):
             ups += [nn.Upsample(scale_factor=2, mode="nearest"), _conv(dim, dim // 2, 5, norm="ln")]
             dim //= 2
         ups.append(_conv(dim, out_feats, 7, norm=None, act=None))
         self.up = nn.Sequential(*ups)
-        n_ad = sum(4 * r.a[1].out_channels for r in self.res)
+        n_ad = sum(_n_adain(r) for r in self.res)
         self.mlp = nn.Sequential(nn.Linear(style_dim, mlp_dim), nn.ReLU(), nn.Linear(mlp_dim, mlp_dim), nn.ReLU(),
                                  nn.Linear(mlp_dim, n_ad))
 
-    def forward(self, content, style):
+    def forward(self, content: torch.Tensor, style: torch.Tensor) -> torch.Tensor:
+        """content (B, dim, T), style code (B, style_dim) -> pose (B, out_feats, T * 2 ** n_up)."""
         p = self.mlp(style)
         i = 0
         for r in self.res:
-            n = 4 * r.a[1].out_channels
+            n = _n_adain(r)
             r.params = p[:, i:i + n]
             i += n
         x = content
@@ -112,11 +129,14 @@ class Decoder(nn.Module):
 
 
 class MsDiscriminator(nn.Module):
-    def __init__(self, cin=96, dim=64, n_layers=4, n_scales=3):
+    """MUNIT's multi-scale 1-D PatchGAN: ``n_scales`` discriminators, each on the input average-pooled once more."""
+
+    def __init__(self, cin: int = 96, dim: int = 64, n_layers: int = 4, n_scales: int = 3) -> None:
         super().__init__()
         nets = []
         for _ in range(n_scales):
-            layers, d, c = [], dim, cin
+            layers: list[nn.Module] = []
+            d, c = dim, cin
             for _ in range(n_layers):
                 layers += [nn.Conv1d(c, d, 4, 2, 1), nn.LeakyReLU(0.2)]
                 c, d = d, d * 2
@@ -124,7 +144,8 @@ class MsDiscriminator(nn.Module):
             nets.append(nn.Sequential(*layers))
         self.nets = nn.ModuleList(nets)
 
-    def forward(self, x):
+    def forward(self, x: torch.Tensor) -> list[torch.Tensor]:
+        """(B, cin, T) -> raw patch scores per scale, (B, T / 16) then (B, T / 32), ..."""
         outs = []
         for i, n in enumerate(self.nets):
             outs.append(n(x).squeeze(1))
@@ -133,59 +154,67 @@ class MsDiscriminator(nn.Module):
         return outs
 
 
-def n_dtype(m):
+def _n_adain(r: nn.Module) -> int:
+    """The AdaIN parameters (w1, b1, w2, b2) an adain ResBlock takes: 4 x its channels."""
+    return 4 * cast(nn.Conv1d, cast(ResBlock, r).a[1]).out_channels
+
+
+def n_dtype(m: MUNIT) -> torch.dtype:
+    """The dtype of MUNIT's per-speaker window counts (the buffer ``speaker_counts``)."""
     return m.speaker_counts.dtype
 
 
 class MUNIT(GANModel):
     name = "munit"
 
-    def __init__(self, n_speakers=8, munit_dim=64, style_dim=8, mlp_dim=None, out_feats=96, n_mels=64,
-                 gan="lsgan", gan_lambda="constant", d_schedule="alternate", gan_w=1.0, recon_x_w=10.0,
-                 recon_c_w=1.0, recon_s_w=1.0, lr=1e-4, betas=(0.5, 0.999), weight_decay=1e-4, seed=0,
-                 scale=1.0, **rest):
+    config: MUNITConfig
+    speaker_codes: torch.Tensor  # buffers: the running mean style code and window count of each speaker
+    speaker_counts: torch.Tensor
+
+    def __init__(self, config: MUNITConfig | None = None) -> None:
         super().__init__()
-        cfg = {k: v for k, v in locals().items() if k not in ("self", "rest", "__class__")}
-        cfg.update(rest)
-        cfg["d_input"] = "pose"
-        if mlp_dim is None:
-            cfg["mlp_dim"] = mlp_dim = max(8, int(round(256 * scale)))
+        cfg = MUNITConfig() if config is None else config
         self._setup(cfg)
-        dim = munit_dim
-        self.enc_a = ContentEncoder(n_mels, dim)
+        assert cfg.mlp_dim is not None  # MUNITConfig resolves None from the scale
+        dim, out_feats, style_dim = cfg.munit_dim, cfg.out_feats, cfg.style_dim
+        self.enc_a = ContentEncoder(cfg.n_mels, dim)
         self.enc_p = ContentEncoder(out_feats, dim)
         self.enc_s = StyleEncoder(out_feats, dim, style_dim)
-        self.dec = Decoder(self.enc_p.out_dim, out_feats, style_dim, mlp_dim)
+        self.dec = Decoder(self.enc_p.out_dim, out_feats, style_dim, cfg.mlp_dim)
         self.D = MsDiscriminator(out_feats, dim)
         for mod in self.modules():
             if isinstance(mod, (nn.Conv1d, nn.Linear)) and not any(mod is m for m in self.D.modules()):
                 nn.init.kaiming_normal_(mod.weight, a=0, mode="fan_in")
-                nn.init.zeros_(mod.bias)
-        self.register_buffer("speaker_codes", torch.zeros(n_speakers, style_dim))
-        self.register_buffer("speaker_counts", torch.zeros(n_speakers))
+                if mod.bias is not None:  # every G conv and linear has one
+                    nn.init.zeros_(mod.bias)
+        self.register_buffer("speaker_codes", torch.zeros(cfg.n_speakers, style_dim))
+        self.register_buffer("speaker_counts", torch.zeros(cfg.n_speakers))
         self.configure_optimizers()
 
-    def g_modules(self):
+    def g_modules(self) -> list[nn.Module]:
+        """The audio and pose content encoders, the style encoder and the decoder."""
         return [self.enc_a, self.enc_p, self.enc_s, self.dec]
 
-    def _content_audio(self, audio, T):
+    def _content_audio(self, audio: torch.Tensor, T: int) -> torch.Tensor:
         c = self.enc_a(audio.transpose(1, 2))
         return F.interpolate(c, size=T // 4, mode="linear", align_corners=False)
 
-    def _rand_style(self, B, like):
-        return self._randn(B, self.config["style_dim"]).to(like.device, like.dtype)
+    def _rand_style(self, B: int, like: torch.Tensor) -> torch.Tensor:
+        return self._randn(B, self.config.style_dim).to(like.device, like.dtype)
 
-    def fake(self, batch):
-        pose = batch[self.config.get("pose_key", POSE_KEY)]
-        c = self._content_audio(batch[self.config.get("audio_key", AUDIO_KEY)], pose.shape[1])
+    def fake(self, batch: dict[str, Any]) -> torch.Tensor:
+        """The audio -> pose translation with a random style (B, T, F): what D sees as fake."""
+        pose = batch[self.config.pose_key]
+        c = self._content_audio(batch[self.config.audio_key], pose.shape[1])
         return self.dec(c, self._rand_style(pose.shape[0], pose)).transpose(1, 2)
 
-    def g_losses(self, batch):
+    def g_losses(self, batch: dict[str, Any]) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
+        """The weighted reconstruction terms (and the speakers' style codes updated); the random-style translation."""
         cfg = self.config
-        pose = batch[cfg.get("pose_key", POSE_KEY)]
+        pose = batch[cfg.pose_key]
         B, T = pose.shape[:2]
         y = pose.transpose(1, 2)
-        c_a = self._content_audio(batch[cfg.get("audio_key", AUDIO_KEY)], T)
+        c_a = self._content_audio(batch[cfg.audio_key], T)
         c_p, s_p = self.enc_p(y), self.enc_s(y)
         if "style" in batch:
             with torch.no_grad():
@@ -201,21 +230,21 @@ class MUNIT(GANModel):
         y_pp = self.dec(c_p, s_p)           # pose -> pose
         y_ar = self.dec(c_a, s_r)           # audio -> pose with a random style (the GAN input)
         terms = {
-            "rec": cfg["recon_x_w"] * (y_ap - y).abs().mean(),
-            "recon_x": cfg["recon_x_w"] * (y_pp - y).abs().mean(),
-            "recon_c": cfg["recon_c_w"] * (self.enc_p(y_ar) - c_a).abs().mean(),
-            "recon_s": cfg["recon_s_w"] * (self.enc_s(y_ar) - s_r).abs().mean(),
+            "rec": cfg.recon_x_w * (y_ap - y).abs().mean(),
+            "recon_x": cfg.recon_x_w * (y_pp - y).abs().mean(),
+            "recon_c": cfg.recon_c_w * (self.enc_p(y_ar) - c_a).abs().mean(),
+            "recon_s": cfg.recon_s_w * (self.enc_s(y_ar) - s_r).abs().mean(),
         }
-        self._last_rec = terms["rec"].detach() / cfg["recon_x_w"]
+        self._last_rec = terms["rec"].detach() / cfg.recon_x_w
         return terms, y_ar.transpose(1, 2)
 
-    def _g_step(self, batch, lam):
-        out = super()._g_step(batch, lam * self.config["gan_w"])
+    def _g_step(self, batch: dict[str, Any], lam: float) -> dict[str, float]:
+        out = super()._g_step(batch, lam * self.config.gan_w)
         out["loss_rec"] = float(self._last_rec)  # the unweighted L1 audio->pose reconstruction
         return out
 
     @torch.no_grad()
-    def generate(self, audio, style, n_frames=None):
+    def generate(self, audio: torch.Tensor, style: Any, n_frames: int | None = None) -> torch.Tensor:
         """style: a (B, T', 96) pose sequence of the target speaker, a (B, style_dim) code, or int speaker ids
         (the mean training style code of that speaker)."""
         was = self.training

@@ -19,12 +19,20 @@ import json
 import os
 import re
 import shutil
+from collections.abc import Iterable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .. import atomic
 from ..names import unsafe
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
+    import torch
+
+    from ..dataset import Source
 
 #: The features `compute_priors` fits by default.
 FEATS = ("pose", "velocity", "speed")
@@ -36,7 +44,7 @@ POSE_KEY = "pose/normalize"
 _KEY = re.compile(r"^(?:centers/)?(\d+)_((?:[a-z]+_)*?[a-z]+)_((?:\d+_)*\d+)_([a-z0-9_]+)$")
 
 
-def features(pose, feats=FEATS) -> np.ndarray:
+def features(pose: npt.ArrayLike, feats: Iterable[str] = FEATS) -> np.ndarray:
     """(B, T, 2J) raw pose, layout [x_0..x_J-1, y_0..y_J-1] -> (B*T, width) of `feats` in order: pose,
     velocity (0 on each window's first frame), speed (per joint), acceleration (of the velocity, likewise)."""
     p = np.asarray(pose, dtype=np.float64)
@@ -60,12 +68,12 @@ def features(pose, feats=FEATS) -> np.ndarray:
     return np.concatenate(parts, axis=-1).reshape(B * T, -1)
 
 
-def width(feats, n_pose: int) -> int:
+def width(feats: Iterable[str], n_pose: int) -> int:
     """The width of the features `feats` of poses with `n_pose` columns."""
     return int(sum(FEATURE_WIDTH[f] * n_pose for f in feats))
 
 
-def key(M: int, mask=(0, 7, 8, 9), pose_key: str = POSE_KEY, feats=FEATS) -> str:
+def key(M: int, mask: Iterable[int] = (0, 7, 8, 9), pose_key: str = POSE_KEY, feats: Iterable[str] = FEATS) -> str:
     """The official name of a centres dataset: ``centers/<M>_<feats>_<mask>_<pose key with _>``."""
     return f"centers/{M}_{'_'.join(feats)}_{'_'.join(map(str, mask))}_{pose_key.replace('/', '_')}"
 
@@ -82,7 +90,7 @@ def parse_key(name: str) -> tuple[int, tuple[str, ...], tuple[int, ...], str]:
     return int(m.group(1)), feats, tuple(int(j) for j in m.group(3).split("_")), pose_key
 
 
-def cache_file(root, speakers) -> Path:
+def cache_file(root: str | os.PathLike[str], speakers: Sequence[object]) -> Path:
     """The k-means cache of a speaker set: `kmeans/<speakers joined by _>.h5`, a digest where that is no safe name."""
     name = "_".join(str(s) for s in speakers).replace("|", "-")
     if unsafe(name):  # too long (many speakers), or a speaker that is no file name: name the set by its digest
@@ -99,7 +107,8 @@ class Priors:
     key). `name` names the centres in errors (`read_priors`: file and key).
     """
 
-    def __init__(self, centers, mean=None, std=None, feats=FEATS, name: str | None = None):
+    def __init__(self, centers: npt.ArrayLike, mean: npt.ArrayLike | None = None, std: npt.ArrayLike | None = None,
+                 feats: Iterable[str] = FEATS, name: str | None = None) -> None:
         self.centers = np.asarray(centers, dtype=np.float64)
         what = f"k-means centres {name}" if name else "k-means centres"
         if self.centers.ndim != 2 or not len(self.centers):
@@ -111,6 +120,7 @@ class Priors:
 
     @property
     def M(self) -> int:
+        """The number of centres."""
         return len(self.centers)
 
     def _check(self, n_pose: int) -> None:
@@ -127,7 +137,7 @@ class Priors:
         raise ValueError(f"{what} are {W} wide, but {'+'.join(self.feats)} features of poses of {n_pose} columns "
                          f"are {want} wide{hint}")
 
-    def labels(self, pose) -> np.ndarray:
+    def labels(self, pose: npt.ArrayLike | torch.Tensor) -> np.ndarray:
         """raw pose (B, T, F) -> (B, T) int64: nearest centre by squared Euclidean distance."""
         p = np.asarray(pose.detach().cpu() if hasattr(pose, "detach") else pose, dtype=np.float64)
         if p.ndim == 2:
@@ -139,7 +149,7 @@ class Priors:
         d = (f ** 2).sum(1)[:, None] - 2 * f @ self.centers.T + (self.centers ** 2).sum(1)[None]
         return d.argmin(1).reshape(p.shape[:2]).astype(np.int64)
 
-    def __call__(self, pose_z):
+    def __call__(self, pose_z: torch.Tensor) -> torch.Tensor:
         """z-space pose (torch, B x T x 96) -> labels tensor: for ``model.priors`` (needs mean/std)."""
         import torch
         p = pose_z.detach().cpu().numpy().astype(np.float64)
@@ -151,7 +161,7 @@ class Priors:
         return f"Priors(M={self.M}, width={self.centers.shape[1]}, feats={self.feats}, name={self.name!r})"
 
 
-def read_priors(path, M: int | None = None, key_name: str | None = None) -> Priors:
+def read_priors(path: str | os.PathLike[str], M: int | None = None, key_name: str | None = None) -> Priors:
     """The centres of a k-means cache (ours, or a released `kmeans/<speakers>.h5` of the official code) as
     Priors with the features their key names. `key_name` picks a dataset (`centers/...`); else `M` (the one
     key with M centres), else the file's only key. ValueError names the file and the keys it holds."""
@@ -182,11 +192,13 @@ def read_priors(path, M: int | None = None, key_name: str | None = None) -> Prio
     return Priors(centers, feats=feats, name=f"{path}:{chosen}")
 
 
-def fit(windows, M: int = 8, seed: int = 0, batch: int = 32, feats=FEATS) -> np.ndarray:
+def fit(windows: Iterable[npt.ArrayLike], M: int = 8, seed: int = 0, batch: int = 32, feats: Sequence[str] = FEATS
+        ) -> np.ndarray:
     """One pass of MiniBatchKMeans.partial_fit over an iterable of (T, 96) raw windows, ``batch`` at a time."""
     from sklearn.cluster import MiniBatchKMeans
     km = MiniBatchKMeans(n_clusters=M, random_state=seed, n_init=3)
-    buf, n = [], 0
+    buf: list[np.ndarray] = []
+    n = 0
     for w in windows:
         buf.append(np.asarray(w, dtype=np.float64))
         if len(buf) == batch:
@@ -201,8 +213,10 @@ def fit(windows, M: int = 8, seed: int = 0, batch: int = 32, feats=FEATS) -> np.
     return km.cluster_centers_
 
 
-def compute_priors(source, speakers, M: int = 8, seed: int = 0, split="train", window: int = 64, hop: int = 5,
-                   cache_dir=None, refresh: bool = False, feats=FEATS) -> Priors:
+def compute_priors(source: str | os.PathLike[str] | Source, speakers: str | Iterable[str], M: int = 8, seed: int = 0,
+                   split: str | Iterable[str] | None = "train", window: int = 64, hop: int = 5,
+                   cache_dir: str | os.PathLike[str] | None = None, refresh: bool = False,
+                   feats: Iterable[str] = FEATS) -> Priors:
     """Fit (or load the cached) k-means centres of ``speakers``' training windows on ``feats``. ``cache_dir``
     defaults to the corpus folder (``source`` a path, or an object with ``.path``); the file is
     ``kmeans/<speakers>.h5``, which may be a released one (``feats=OFFICIAL_FEATS`` reads its centres)."""
