@@ -5,8 +5,10 @@ import contextlib
 import importlib.util
 import os
 import sys
+from collections.abc import Iterator
 from functools import lru_cache
 from pathlib import Path
+from typing import Literal
 
 import librosa
 import librosa.filters  # eager: librosa's lazy loader would import these (about 1 s) in every worker
@@ -98,7 +100,7 @@ _CHUNK_512 = 256
 
 
 @contextlib.contextmanager
-def _quiet_stderr():
+def _quiet_stderr() -> Iterator[None]:
     """Silence file descriptor 2: mpg123 prints harmless "part2_3_length" notes there after a seek."""
     sys.stderr.flush()
     saved = os.dup(2)
@@ -209,7 +211,8 @@ def _window(n: int, dtype: type = np.float32) -> np.ndarray:
 
 @lru_cache(maxsize=32)
 def _mel(
-    sr: int, n_fft: int, n_mels: int, fmin: float, fmax: float, norm: str | None, dtype: type = np.float32
+    sr: int, n_fft: int, n_mels: int, fmin: float, fmax: float, norm: Literal["slaney"] | float | None,
+    dtype: type = np.float32,
 ) -> scipy.sparse.csr_matrix:
     m = librosa.filters.mel(
         sr=sr, n_fft=n_fft, n_mels=n_mels, fmin=fmin, fmax=fmax, htk=False, norm=norm, dtype=np.float64
@@ -263,7 +266,7 @@ def _log_mel_400_16k(y16: np.ndarray) -> np.ndarray:
         # By Parseval, the frame's L2 norm is the RMS of its 512-point spectrum.
         rms = np.sqrt(np.einsum("ij,ij->i", xw, xw))
         unresolved = (m < rms[:, None] * resolution).any(axis=1)
-        redo = np.flatnonzero(unresolved) if dtype == np.float32 else []
+        redo = np.flatnonzero(unresolved) if dtype == np.float32 else np.empty(0, np.intp)
         if len(redo):
             xw64 = frames[a + redo].astype(np.float64) * _window(400, np.float64)
             spec64 = np.abs(scipy.fft.rfft(xw64, n=512, axis=-1, workers=1))
@@ -376,7 +379,7 @@ def feature_params() -> dict:
         "versions": {
             "numpy": np.__version__,
             "scipy": scipy.__version__,
-            "librosa": librosa.__version__,
+            "librosa": librosa.__version__,  # type: ignore[attr-defined]  # set at runtime; its __init__.pyi omits it
             "soxr": soxr.__version__,
             "libsoxr": getattr(soxr, "__libsoxr_version__", None),
             "soundfile": sf.__version__,

@@ -4,6 +4,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -70,7 +71,7 @@ class _ChunkReader:
     def read(self, a: int, b: int) -> np.ndarray:
         """Rows [a, b) as a new array: the exact bytes of each chunk the rows touch (chunks hold whole rows)."""
         out = np.empty((max(b - a, 0),) + self.row_shape, self.dtype)
-        view = memoryview(out.reshape(-1).view(np.uint8))
+        view = memoryview(out.reshape(-1).view(np.uint8))  # type: ignore[arg-type]  # numpy: __buffer__ on 3.12+ only
         pos, r = 0, a
         while r < b:
             c = r // self.rows
@@ -80,10 +81,10 @@ class _ChunkReader:
             pos, r = pos + n, end
         return out
 
-    def read_many(self, first: np.ndarray, n: int, out: np.ndarray, slots: list[int]) -> None:
+    def read_many(self, first: np.ndarray, n: int, out: np.ndarray, slots: Sequence[int]) -> None:
         """Rows [first[i], first[i] + n) into out[slots[i]] for every i (out: C-contiguous, of this dtype)."""
         size = n * self.row_bytes
-        flat = memoryview(out.reshape(-1).view(np.uint8))
+        flat = memoryview(out.reshape(-1).view(np.uint8))  # type: ignore[arg-type]  # numpy: __buffer__ on 3.12+ only
         first = np.asarray(first, np.int64)
         run = np.searchsorted(self.run_row, first, "right") - 1
         one = run == np.searchsorted(self.run_row, first + (n - 1), "right") - 1
@@ -121,6 +122,7 @@ class IntervalSource:
     _error: type[Exception] = CorpusError
     path: Path
     manifest: pd.DataFrame
+    _files: dict[str, h5py.File]
 
     def _index_rows(self) -> None:
         ok = self.manifest[self.manifest["status"] != "rejected"]
@@ -154,7 +156,7 @@ class IntervalSource:
         raise NotImplementedError
 
     def read_batch(self, interval_ids: list[str], key: str, starts: np.ndarray, out: np.ndarray,
-                   slots: list[int] | None = None) -> None:
+                   slots: Sequence[int] | None = None) -> None:
         """Rows [starts[i], starts[i] + out.shape[1]) of `key` of interval_ids[i] into out[slots[i]] (slots:
         default 0, 1, ...), cast to out's dtype. Every row asked for must exist. Read window by window here;
         the readers override it with faster forms."""
@@ -321,7 +323,7 @@ class Corpus(IntervalSource):
         return ds[window]
 
     def read_batch(self, interval_ids: list[str], key: str, starts: np.ndarray, out: np.ndarray,
-                   slots: list[int] | None = None) -> None:
+                   slots: Sequence[int] | None = None) -> None:
         """Rows [starts[i], starts[i] + out.shape[1]) of `key` of interval_ids[i] into out[slots[i]] (out
         C-contiguous; slots: default 0, 1, ...), cast to out's dtype: one read a window from the shard file.
         Every row asked for must exist."""
@@ -342,7 +344,7 @@ class Corpus(IntervalSource):
                               f"asked for, it has {length[j]}")
         self._same_process()
         first = self._offset[p, g] + starts
-        slots = np.arange(len(p)) if slots is None else np.asarray(slots, np.int64)
+        to_slot = np.arange(len(p)) if slots is None else np.asarray(slots, np.int64)
         shard = self._shard_of[p]
         numbers = np.unique(shard).tolist()
         for number in numbers:
@@ -350,7 +352,7 @@ class Corpus(IntervalSource):
             name = self._shard_names[number]
             reader = self._reader(name, key)
             rows = first if which is None else first[which]
-            to = slots if which is None else slots[which]
+            to = to_slot if which is None else to_slot[which]
             if reader is None:
                 ds = self._file(name)[key]
                 for slot, r in zip(to.tolist(), rows.tolist()):

@@ -76,8 +76,8 @@ import ctypes
 import math
 import os
 import time
-from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, cast, overload
 
 import numpy as np
 import torch
@@ -90,12 +90,13 @@ from . import transforms as tf
 from .samplers import BalancedBatchSampler, DistributedWindowSampler  # noqa: F401  (also importable from here)
 from .speakers import speaker_id
 from .selection import (  # noqa: F401  (open_source, resolve_speakers, available_speakers: importable from here too)
-    AUDIO_KEYS, DEFAULT_MODALITIES, FPS, FRAME_KEYS, INT_KEYS, _T_EPS, _check_modalities, _group, Selection, _splits,
-    available_speakers, open_source, resolve_speakers,
+    AUDIO_KEYS, DEFAULT_MODALITIES, FPS, FRAME_KEYS, INT_KEYS, _T_EPS, _check_modalities, _group, Selection, Source,
+    _splits, available_speakers, open_source, resolve_speakers,
 )
 
 if TYPE_CHECKING:  # pandas is imported when a dataset is built: `from pats import PATSDataset` stays light
     import pandas as pd
+    from numpy.typing import ArrayLike, DTypeLike
 
 MODES: tuple[str, ...] = ("time", "resample", "strided")
 #: The original loader's nominal rates (`fs_map`), used by the "strided" mode only.
@@ -106,7 +107,7 @@ _TORCH_DTYPES = {np.dtype(np.float16): torch.float16, np.dtype(np.float32): torc
                  np.dtype(np.float64): torch.float64, np.dtype(np.int64): torch.int64, np.dtype(np.uint8): torch.uint8}
 
 
-def _float_dtype(dtype) -> np.dtype | None:
+def _float_dtype(dtype: DTypeLike | torch.dtype | None) -> np.dtype | None:
     """None, or the numpy float dtype named by a numpy/torch dtype or a string ("float32")."""
     if dtype is None:
         return None
@@ -123,7 +124,7 @@ def _float_dtype(dtype) -> np.dtype | None:
 
 # ------------------------------------------------------------------------------------------- dataset
 
-def _drop_columns(drop_joints) -> tuple[tuple[int, ...], np.ndarray]:
+def _drop_columns(drop_joints: str | Iterable[int] | None) -> tuple[tuple[int, ...], np.ndarray]:
     if isinstance(drop_joints, str):
         if drop_joints != "mixstage":
             raise ValueError(f"drop_joints: the named preset is 'mixstage', not {drop_joints!r}")
@@ -195,7 +196,7 @@ class _SlotBatch(dict):
     buffer: torch.Tensor
     layout: list[tuple[str, int, tuple[int, ...], str]]
 
-    def __reduce__(self):
+    def __reduce__(self) -> tuple[Callable[..., dict], tuple]:
         names = {name for name, *_ in self.layout}
         rest = {k: v for k, v in self.items() if k not in names and k != "meta"}
         rest["meta"] = {k: v for k, v in self["meta"].items() if f"meta/{k}" not in names}
@@ -212,7 +213,8 @@ class _SlotBatch(dict):
 #: In the main process, the rings of the DataLoader workers it has received batches from:
 #: token -> (worker pid, flags, {slot: the slot's memory as numpy}).
 _RINGS: dict[str, tuple[int, np.ndarray | None, dict[int, np.ndarray]]] = {}
-_LEASES: dict[int, type] = {}
+#: The ctypes array type (made at run time, see `_lease`) of each slot size.
+_LEASES: dict[int, Any] = {}
 
 
 def _alive(pid: int) -> bool:
@@ -227,14 +229,14 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def _return_slot(lease) -> None:
+def _return_slot(lease: Any) -> None:
     lease.flags[lease.slot] = 0
 
 
-def _lease(memory: np.ndarray, flags: np.ndarray, slot: int):
+def _lease(memory: np.ndarray, flags: np.ndarray, slot: int) -> ctypes.Array[ctypes.c_ubyte]:
     """A ctypes view of a slot's memory that frees the slot when it is garbage: the batch tensors are numpy
     views of it, so it dies with the last tensor (or view of one) that uses the slot."""
-    kind = _LEASES.get(len(memory))
+    kind: Any = _LEASES.get(len(memory))
     if kind is None:
         kind = _LEASES[len(memory)] = type("_Lease", (ctypes.c_ubyte * len(memory),), {"__del__": _return_slot})
     lease = kind.from_buffer(memory)
@@ -242,7 +244,8 @@ def _lease(memory: np.ndarray, flags: np.ndarray, slot: int):
     return lease
 
 
-def _receive(token: str, pid: int, slot: int, memory, layout: list, rest: dict) -> dict:
+def _receive(token: str, pid: int, slot: int, memory: tuple[torch.Tensor, torch.Tensor] | None, layout: list,
+             rest: dict) -> dict:
     """A batch from a DataLoader worker's ring, unpickled in the main process (see `_SlotBatch`): its
     tensors are views of the slot's shared memory, and the slot is the worker's again when they are gone."""
     if token not in _RINGS:
@@ -250,14 +253,15 @@ def _receive(token: str, pid: int, slot: int, memory, layout: list, rest: dict) 
             del _RINGS[old]
         _RINGS[token] = (pid, None, {})
     if memory is not None:
-        buffer, flags = memory
+        buffer, flag_tensor = memory
         _RINGS[token][2][slot] = buffer.numpy()
-        _RINGS[token] = (pid, flags.numpy(), _RINGS[token][2])
+        _RINGS[token] = (pid, flag_tensor.numpy(), _RINGS[token][2])
     _, flags, buffers = _RINGS[token]
     if flags is None or slot not in buffers:
         raise RuntimeError("a batch of a DataLoader worker refers to shared memory this process never received "
                            "(batches of PATSDataset workers are unpacked in the process that started the workers)")
-    root = np.frombuffer(_lease(buffers[slot], flags, slot), np.uint8)
+    # numpy's stubs before Python 3.12 name the buffer types, ctypes arrays not among them
+    root = np.frombuffer(_lease(buffers[slot], flags, slot), np.uint8)  # type: ignore[call-overload]
     out = dict(rest)
     meta = dict(rest.get("meta", {}))
     for name, offset, shape, dtype in layout:
@@ -289,7 +293,8 @@ def _unpack(buffer: torch.Tensor, flags: torch.Tensor, slot: int, layout: list, 
     return out
 
 
-def _allocate(dataset, layout: list[tuple[str, tuple[int, ...], np.dtype]]) -> tuple[dict[str, np.ndarray], dict]:
+def _allocate(dataset: PATSDataset,
+              layout: list[tuple[str, tuple[int, ...], np.dtype]]) -> tuple[dict[str, np.ndarray], dict]:
     """The arrays of a batch (numpy views of its tensors) and the batch dict holding the tensors: private
     memory, or in a DataLoader worker one slot of its ring (fresh shared tensors when every slot is in flight)."""
     offsets, total = [], 0
@@ -318,9 +323,10 @@ def _allocate(dataset, layout: list[tuple[str, tuple[int, ...], np.dtype]]) -> t
         else:
             batch[name] = t
     if taken:
-        batch.ring, batch.slot, batch.buffer = ring, taken[0], taken[1]
-        batch.layout = [(name, offset, shape, np.dtype(dtype).str)
-                        for (name, shape, dtype), offset in zip(layout, offsets)]
+        slot_batch = cast(_SlotBatch, batch)  # made one above, as `taken` is a slot of the worker's ring
+        slot_batch.ring, slot_batch.slot, slot_batch.buffer = cast(_Ring, ring), taken[0], taken[1]
+        slot_batch.layout = [(name, offset, shape, np.dtype(dtype).str)
+                             for (name, shape, dtype), offset in zip(layout, offsets)]
     return arrays, batch
 
 
@@ -336,23 +342,28 @@ class _Items(Sequence):
     def __len__(self) -> int:
         return self._n
 
-    def __getitem__(self, j):
+    @overload
+    def __getitem__(self, j: int) -> dict: ...
+    @overload
+    def __getitem__(self, j: slice) -> list[dict]: ...
+    def __getitem__(self, j: int | slice) -> dict | list[dict]:
         if isinstance(j, slice):
             return [self[i] for i in range(*j.indices(self._n))]
         j = range(self._n)[j]
         if isinstance(self.batch, _SlotBatch):  # items outlive the slot (a collate stacks them elsewhere)
             self.batch = self.batch.detach()
-        if self._made[j] is None:
+        item = self._made[j]
+        if item is None:
             b, meta = self.batch, self.batch["meta"]
             item = {key: b[key][j] for key in self._keys}
             item["style"], item["speaker_id"] = b["style"][j], b["speaker_id"][j]
             item["meta"] = {"interval_id": meta["interval_id"][j], "speaker": meta["speaker"][j],
                             "start": float(meta["start"][j]), "end": float(meta["end"][j]), "idx": int(meta["idx"][j])}
             self._made[j] = item
-        return self._made[j]
+        return item
 
 
-def collate(items):
+def collate(items: Sequence) -> dict:
     """DataLoader `collate_fn` for PATSDataset: a batch that `__getitems__` read is passed on as it is (no
     copy); any other list of items goes through torch's default collate."""
     if isinstance(items, _Items):
@@ -383,9 +394,12 @@ class PATSDataset(Dataset):
                 key in it. `text/tokens` are int64 either way.
     """
 
-    def __init__(self, source, speakers="all", split="train", modalities=DEFAULT_MODALITIES, window: int = 64,
-                 hop: int | None = None, drop_joints=(), audio: str = "time", in_memory: bool = False,
-                 stats=None, time: float | None = None, dtype=None):
+    def __init__(self, source: str | os.PathLike | Source, speakers: str | Iterable[str] = "all",
+                 split: str | Iterable[str] | None = "train", modalities: str | Iterable[str] = DEFAULT_MODALITIES,
+                 window: int = 64, hop: int | None = None, drop_joints: str | Iterable[int] | None = (),
+                 audio: str = "time", in_memory: bool = False,
+                 stats: Mapping[str, tuple[ArrayLike, ArrayLike]] | str | None = None, time: float | None = None,
+                 dtype: DTypeLike | torch.dtype | None = None):
         if audio not in MODES:
             raise ValueError(f"audio must be one of {', '.join(MODES)}, not {audio!r}")
         window = int(window)
@@ -521,7 +535,7 @@ class PATSDataset(Dataset):
             feat = shards.KEYS[key][1]
             if key.startswith("pose/"):
                 feat = (len(self._keep),)
-            rows = self.window
+            rows: int | None = self.window
             if self.audio == "time" and key in AUDIO_KEYS:
                 used = np.unique(self._win_unit) if len(self) else slice(None)
                 n = np.unique(self._n_time[key][used])
@@ -615,7 +629,7 @@ class PATSDataset(Dataset):
             out -= mean
             out *= inv
 
-    def _fetch(self, indices) -> dict:
+    def _fetch(self, indices: ArrayLike) -> dict:
         """The batch of windows `indices`: each modality (B, rows, features), style, speaker_id, meta. In a
         DataLoader worker its tensors lie in one slot of the worker's shared-memory ring (`_Ring`)."""
         i = np.asarray(indices, dtype=np.int64).reshape(-1)
@@ -649,7 +663,7 @@ class PATSDataset(Dataset):
         batch["meta"] = {k: meta[k] for k in ("interval_id", "speaker", "start", "end", "idx")}
         return batch
 
-    def __getitems__(self, indices) -> _Items:
+    def __getitems__(self, indices: Sequence[int]) -> _Items:
         """A batch of windows, read at once (torch's DataLoader calls this with each batch of indices)."""
         return _Items(self._fetch(indices), self.modalities)
 
@@ -682,7 +696,7 @@ class PATSDataset(Dataset):
             i += len(self)
         u, k = int(self._win_unit[i]), int(self._win_k[i])
         sel = self._sel
-        item = {}
+        item: dict[str, Any] = {}
         for key in self.modalities:
             x = self._item_rows(u, k, key)
             if key.startswith("pose/") and len(self._keep) < x.shape[1]:
@@ -700,14 +714,15 @@ class PATSDataset(Dataset):
                         "end": float(sel.start[u] + (s + self.window) / FPS), "idx": k}
         return item
 
-    def batch(self, indices) -> dict:
+    def batch(self, indices: ArrayLike) -> dict:
         """The windows `indices` as one batch (what a DataLoader with `collate` yields), without a DataLoader."""
         return self._fetch(indices)
 
     #: The collate function for batches read by `__getitems__` (see `loader`).
     collate = staticmethod(collate)
 
-    def loader(self, batch_size: int | None = 32, shuffle: bool = False, num_workers: int = 0, **kwargs) -> DataLoader:
+    def loader(self, batch_size: int | None = 32, shuffle: bool = False, num_workers: int = 0,
+               **kwargs: Any) -> DataLoader:
         """A DataLoader over this dataset that reads whole batches and passes them on without copies:
         `collate`, and with workers persistent ones (not restarted every epoch). Other keyword arguments
         (sampler, batch_sampler, pin_memory, seed generator ...) go to the DataLoader."""
@@ -722,7 +737,11 @@ class PATSDataset(Dataset):
         state.pop("_ring", None)  # a DataLoader worker's own
         return state
 
-    def denormalize(self, key: str, x):
+    @overload
+    def denormalize(self, key: str, x: torch.Tensor) -> torch.Tensor: ...
+    @overload
+    def denormalize(self, key: str, x: np.ndarray) -> np.ndarray: ...
+    def denormalize(self, key: str, x: torch.Tensor | np.ndarray) -> torch.Tensor | np.ndarray:
         """Undo the z-normalisation of `key` (tensor or array, last axis = the item's features)."""
         if key not in self._norm:
             return x

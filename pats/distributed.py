@@ -23,12 +23,16 @@ from __future__ import annotations
 import contextlib
 import os
 import zlib
+from collections.abc import Sequence
 from datetime import timedelta
-from typing import Callable, Iterator
+from typing import TYPE_CHECKING, Callable, Iterator, cast
 
 import torch
 import torch.distributed as dist
 from torch._utils import _flatten_dense_tensors, _unflatten_dense_tensors
+
+if TYPE_CHECKING:
+    from .models.base import GANModel
 
 # rank 0 trains the IS classifier and evaluates while the others wait in a collective
 TIMEOUT = timedelta(hours=2)
@@ -104,6 +108,8 @@ class _GradAverager:
     (as DDP's reducer: post-accumulate hooks note the parameters, an engine callback reduces them). The
     models zero their gradients (set_to_none) before each backward, so ``.grad`` is that pass's gradient."""
 
+    pending: set[int]
+
     def __init__(self, params: list[torch.nn.Parameter]):
         self.params, self.pending = params, set()
         for i, p in enumerate(params):
@@ -116,7 +122,8 @@ class _GradAverager:
         self.pending.add(i)
 
     def _reduce(self) -> None:
-        grads = [self.params[i].grad for i in sorted(self.pending)]  # the same order on every rank
+        # the same order on every rank; a noted parameter has its .grad (its post-accumulate hook ran)
+        grads = cast("list[torch.Tensor]", [self.params[i].grad for i in sorted(self.pending)])
         self.pending.clear()
         with torch.no_grad():
             for g in grads:
@@ -125,7 +132,7 @@ class _GradAverager:
                 _all_reduce([g for g in grads if g.dtype == dtype])
 
 
-def _check_same(values: list[float], what: str) -> None:
+def _check_same(values: Sequence[float], what: str) -> None:
     here = torch.tensor(values, dtype=torch.float64, device=_device())
     both = torch.cat([here, -here])
     dist.all_reduce(both, op=dist.ReduceOp.MAX)
@@ -141,7 +148,7 @@ def _crc(state: torch.Tensor) -> int:
     return zlib.crc32(state.cpu().numpy().tobytes())
 
 
-def replicate(model, batch_size: int) -> Callable[[dict], dict]:
+def replicate(model: GANModel, batch_size: int) -> Callable[[dict], dict]:
     """Make ``model`` one replica of the data-parallel job; returns its train step, which takes this rank's
     share of the global batch and returns the losses averaged over the ranks (``model.train_step`` itself
     in one process). ``ValueError`` unless the world size divides ``batch_size``."""

@@ -20,7 +20,14 @@ from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from multiprocessing.connection import Connection, wait
+from typing import TYPE_CHECKING, Any, cast
 from urllib.parse import urlsplit
+
+if TYPE_CHECKING:
+    from concurrent.futures import Executor
+
+    from distributed import Client, Future
+    from typing_extensions import TypeIs
 
 #: Jobs in flight per worker thread: enough to keep every thread busy, few enough that the finished
 #: intervals waiting to be written stay a bounded amount of memory however long the corpus.
@@ -98,7 +105,9 @@ class _Workers:
         try:
             for _ in range(max(1, jobs)):
                 ours, theirs = ctx.Pipe(duplex=True)
-                proc = ctx.Process(target=_serve, args=(theirs, [ours, *self.conns], init, initargs), daemon=True)
+                # typeshed: get_context(str) is a BaseContext, which lacks Process (every real context has it)
+                proc = ctx.Process(  # type: ignore[attr-defined]
+                    target=_serve, args=(theirs, [ours, *self.conns], init, initargs), daemon=True)
                 proc.start()
                 theirs.close()  # now only the worker holds its end: its death is an end of file here
                 self.procs.append(proc)
@@ -142,7 +151,7 @@ class _Workers:
                     ok, value = done.pop(given)
                     given += 1
                     if not ok:
-                        raise value
+                        raise cast(BaseException, value)  # a job's exception (`_serve`)
                     yield value
                     continue
                 if exhausted and given == sent:
@@ -238,7 +247,7 @@ def _serve(conn: Connection, inherited: list[Connection], init: Callable, initar
             _reply(conn, job, False, exc)
 
 
-def _reply(conn: Connection, job: int, ok: bool, value) -> None:
+def _reply(conn: Connection, job: int, ok: bool, value: object) -> None:
     """Send a result or an exception; one that cannot be pickled goes as a RuntimeError with its traceback."""
     try:
         message = pickle.dumps((job, ok, value), protocol=pickle.HIGHEST_PROTOCOL)
@@ -257,7 +266,7 @@ def check_dask(address: str) -> None:
     _connect(address).close()
 
 
-def _connect(address: str):
+def _connect(address: str) -> Client:
     from distributed import Client
 
     try:
@@ -277,12 +286,13 @@ def dask_map(address: str, init: Callable, initargs: tuple) -> Iterator[Callable
         client.close()
 
 
-def _ordered(client, address: str, window: int, fn: Callable, items: Iterable, key: str, state) -> Iterator:
+def _ordered(client: Client, address: str, window: int, fn: Callable, items: Iterable, key: str,
+             state: Future) -> Iterator:
     from distributed import KilledWorker
 
     pending: deque = deque()
 
-    def first():
+    def first() -> Any:
         try:
             return pending.popleft().result()
         except KilledWorker as exc:
@@ -299,7 +309,7 @@ def _ordered(client, address: str, window: int, fn: Callable, items: Iterable, k
 
 
 @contextmanager
-def executor_map(executor, init: Callable, initargs: tuple,
+def executor_map(executor: Executor | Client, init: Callable, initargs: tuple,
                  name: str = "the dask client") -> Iterator[Callable[[Callable, Iterable], Iterator]]:
     """An ordered map over an executor the caller made and keeps: a `concurrent.futures.Executor` (threads
     or processes) or a dask `distributed.Client` (`name`: what its errors call it); each of its workers runs
@@ -317,7 +327,7 @@ def executor_map(executor, init: Callable, initargs: tuple,
     yield lambda fn, items: _futures(executor, IN_FLIGHT_PER_THREAD * int(workers), fn, items, key, state)
 
 
-def check_executor(executor) -> None:
+def check_executor(executor: object) -> None:
     """Raise ExecutorError unless `executor` can run jobs: an object with a `submit` (a concurrent.futures
     Executor, a dask Client)."""
     if not callable(getattr(executor, "submit", None)):
@@ -325,13 +335,13 @@ def check_executor(executor) -> None:
                             "Executor or a dask distributed Client")
 
 
-def is_dask_client(executor) -> bool:
+def is_dask_client(executor: object) -> TypeIs[Client]:
     """Whether `executor` is a dask distributed Client."""
     distributed = sys.modules.get("distributed")  # a Client exists only where distributed was imported
     return distributed is not None and isinstance(executor, distributed.Client)
 
 
-def _futures(executor, window: int, fn: Callable, items: Iterable, key: str, state: tuple) -> Iterator:
+def _futures(executor: Executor, window: int, fn: Callable, items: Iterable, key: str, state: tuple) -> Iterator:
     pending: deque = deque()
     try:
         for item in items:
@@ -350,11 +360,11 @@ def _hold(state: tuple) -> tuple:
 
 
 # Worker-side: which init state this process holds, and how many jobs are using it.
-_WORKER = {"key": None, "running": 0}
+_WORKER: dict[str, Any] = {"key": None, "running": 0}
 _CHANGE = threading.Condition()
 
 
-def _call(key: str, state: tuple, fn: Callable, item):
+def _call(key: str, state: tuple, fn: Callable, item: object) -> Any:
     """fn(item) in a dask worker, after init(*initargs) where this process holds another run's state."""
     with _CHANGE:
         while _WORKER["key"] != key and _WORKER["running"]:

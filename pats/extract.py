@@ -110,8 +110,8 @@ def _pose(task: Task, raw: Path, settings: Settings, reject: _Rejector, sources:
     for i in positions:
         path = index.path(i)
         try:
-            kp, data = openpose.read_frame(path)
-            crc = zlib.crc32(data, zlib.crc32(index.names[i].encode(), crc))
+            kp, blob = openpose.read_frame(path)
+            crc = zlib.crc32(blob, zlib.crc32(index.names[i].encode(), crc))
         except openpose.OpenPoseError as exc:
             reject("pose", os.path.relpath(path, raw), "json_invalid", str(exc).split(": ", 1)[-1], "frame dropped")
             kp = nobody

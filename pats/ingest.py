@@ -10,6 +10,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, cast
 
 import pandas as pd
 
@@ -20,6 +21,11 @@ from .raw import RawCorpus, Task, video_key
 from .rejects import Reject
 from .rejects import table as rejects_table
 from .vocab import Vocabulary
+
+if TYPE_CHECKING:
+    from concurrent.futures import Executor
+
+    from distributed import Client
 
 #: Intervals of one speaker are packed into shards of about this many seconds: the 251 h of PATS make ~300 files.
 SHARD_SECONDS = 3600.0
@@ -181,7 +187,7 @@ def _words_of(path: str) -> list[str]:
 
 @contextmanager
 def _mapper(jobs: int, raw: Path, settings: Settings, vocab: Vocabulary | None = None,
-            dask: str | None = None, user=None) -> Iterator[Callable]:
+            dask: str | None = None, user: Executor | Client | None = None) -> Iterator[Callable]:
     """An ordered map: over the caller's executor `user`, or the workers of the dask scheduler `dask`, else
     in this process for one job, else over a pool of `jobs` worker processes."""
     args = (str(raw), settings, None if vocab is None else vocab.words)
@@ -220,7 +226,8 @@ def _reusable(shard_dir: Path, digests: dict[str, str]) -> dict[str, list[dict]]
 
 def ingest(raw: str | os.PathLike, out: str | os.PathLike, jobs: int | None = None, strict: bool = False,
            settings: Settings | None = None, fps: float | None = None, shard_seconds: float = SHARD_SECONDS,
-           progress: Callable[[int, int], None] | None = None, executor="local") -> Summary:
+           progress: Callable[[int, int], None] | None = None,
+           executor: str | Executor | Client = "local") -> Summary:
     """Ingest the raw corpus `raw` into the corpus folder `out`; re-running resumes where a run stopped.
 
     executor: "local" (`jobs` processes here), "dask://HOST:PORT" (a dask.distributed scheduler whose
@@ -236,7 +243,8 @@ def ingest(raw: str | os.PathLike, out: str | os.PathLike, jobs: int | None = No
     user = None if isinstance(executor, str) else executor
     if user is not None:
         executors.check_executor(user)
-    dask = executors.dask_address(executor) if user is None else None
+    # user is None: executor is a str (anything else not an executor is refused by dask_address)
+    dask = executors.dask_address(cast(str, executor)) if user is None else None
     if dask is not None:
         executors.check_dask(dask)  # now, not after planning a large corpus
     remote = dask is not None or executors.is_dask_client(user)
@@ -293,7 +301,7 @@ def ingest(raw: str | os.PathLike, out: str | os.PathLike, jobs: int | None = No
             if writer is not None:
                 writer.abort()
 
-    rows = [dict(r, shard=name) for name, recs in records.items() for r in recs]
+    rows: list[dict[str, Any]] = [dict(r, shard=name) for name, recs in records.items() for r in recs]
     for r in row_rejects:
         rec = corpus.table.iloc[r.row]
         rows.append({"row": r.row, "interval_id": r.interval_id, "speaker": rec["speaker"].strip(),

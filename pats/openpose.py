@@ -4,8 +4,10 @@ from __future__ import annotations
 import fnmatch
 import os
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 import simdjson
@@ -42,11 +44,11 @@ class FrameCollisionError(OpenPoseError):
         super().__init__(message)
         self.frame, self.files = frame, files
 
-    def __reduce__(self):
+    def __reduce__(self) -> tuple[type, tuple[str, int, tuple[str, str]]]:
         return type(self), (str(self), self.frame, self.files)
 
 
-def _numbers(person, keys: tuple[str, ...], path: str) -> np.ndarray | None:
+def _numbers(person: Mapping[str, Any], keys: tuple[str, ...], path: str) -> np.ndarray | None:
     for key in keys:
         value = person.get(key)
         if value is not None:
@@ -57,7 +59,7 @@ def _numbers(person, keys: tuple[str, ...], path: str) -> np.ndarray | None:
     return None
 
 
-def _person(person, path: str) -> np.ndarray:
+def _person(person: simdjson.Object, path: str) -> np.ndarray:
     out = np.zeros((sk.N_JOINTS, 3), dtype=np.float32)
     body = _numbers(person, _BODY_KEYS, path)
     if body is None:
@@ -90,7 +92,7 @@ def parse_frame(data: bytes, path: str = "<bytes>") -> np.ndarray:
     return kp
 
 
-def _document(data: bytes):
+def _document(data: bytes) -> simdjson.SimValue:
     """The parsed document, from the module's parser, or from a fresh one where that parser is still held."""
     global _PARSER
     try:

@@ -28,18 +28,22 @@ from __future__ import annotations
 
 import math
 import warnings
-from typing import Iterator
+from collections.abc import Sized
+from typing import TYPE_CHECKING, Iterator
 
 import numpy as np
 from torch.utils.data import Sampler
 
+if TYPE_CHECKING:  # the samplers are importable without building a dataset
+    from .dataset import PATSDataset
 
-def _split_name(dataset) -> str:
+
+def _split_name(dataset: object) -> str:
     split = getattr(dataset, "split", None)
     return "every split" if split is None else f"split {split!r}"
 
 
-def _check_rank(num_replicas, rank) -> None:
+def _check_rank(num_replicas: int, rank: int) -> None:
     if int(num_replicas) < 1 or not 0 <= int(rank) < int(num_replicas):
         raise ValueError(f"need 0 <= rank < num_replicas, got rank {rank} of {num_replicas}")
 
@@ -47,7 +51,7 @@ def _check_rank(num_replicas, rank) -> None:
 class BalancedBatchSampler(Sampler[list[int]]):
     """Batches of window indices holding the dataset's speakers as evenly as possible (module doc)."""
 
-    def __init__(self, dataset, batch_size: int, seed: int = 0, batches: int | None = None,
+    def __init__(self, dataset: PATSDataset, batch_size: int, seed: int = 0, batches: int | None = None,
                  num_replicas: int = 1, rank: int = 0):
         if int(batch_size) < 1:
             raise ValueError(f"batch_size must be at least 1, not {batch_size}")
@@ -104,7 +108,7 @@ class BalancedBatchSampler(Sampler[list[int]]):
 class DistributedWindowSampler(Sampler[int]):
     """This rank's share of the windows: disjoint from the other ranks', all together covering every window."""
 
-    def __init__(self, dataset, num_replicas: int, rank: int, shuffle: bool = True, seed: int = 0):
+    def __init__(self, dataset: Sized, num_replicas: int, rank: int, shuffle: bool = True, seed: int = 0):
         _check_rank(num_replicas, rank)
         self.n = len(dataset)
         self.num_replicas, self.rank = int(num_replicas), int(rank)

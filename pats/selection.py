@@ -6,8 +6,9 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -31,11 +32,14 @@ INT_KEYS: tuple[str, ...] = ("text/tokens",)
 _T_EPS = 1e-9
 _STANDARD_RATES = (8000, 11025, 16000, 22050, 24000, 32000, 44100, 48000, 88200, 96000)
 _USABLE = ("ok", "partial")
+#: A data source: a Corpus, a Release, or any object with `.manifest` and `.read` (see `open_source`).
+Source = Any
 
 
 # ----------------------------------------------------------------------------------------- sources
 
-def open_source(source, speakers=None, modalities=None):
+def open_source(source: str | os.PathLike | Source, speakers: str | Iterable[str] | None = None,
+                modalities: str | Iterable[str] | None = None) -> Source:
     """A Corpus or Release object as it is; a path: a pats corpus folder (corpus.json) or a PATS release.
 
     For a release folder, `speakers` (names; "all" or None: every speaker) limits what is read to those
@@ -72,7 +76,7 @@ def _group(key: str) -> str:
     return shards.KEYS[key][0]
 
 
-def _check_modalities(modalities) -> tuple[str, ...]:
+def _check_modalities(modalities: str | Iterable[str]) -> tuple[str, ...]:
     if isinstance(modalities, str):
         modalities = (modalities,)
     keys = tuple(dict.fromkeys(modalities))
@@ -86,7 +90,7 @@ def _check_modalities(modalities) -> tuple[str, ...]:
     return keys
 
 
-def _splits(split) -> tuple[str, ...] | None:
+def _splits(split: str | Iterable[str] | None) -> tuple[str, ...] | None:
     if split is None or split == "all":
         return None
     names = (split,) if isinstance(split, str) else tuple(split)
@@ -100,7 +104,8 @@ def _usable_rows(manifest: pd.DataFrame) -> pd.DataFrame:
     return manifest[manifest["status"].astype(str).isin(_USABLE)]
 
 
-def resolve_speakers(manifest: pd.DataFrame, speakers, known=None) -> list[tuple[str, str, str | None]]:
+def resolve_speakers(manifest: pd.DataFrame, speakers: str | Iterable[str],
+                     known: Iterable[str] | None = None) -> list[tuple[str, str, str | None]]:
     """(name, speaker whose rows it uses, transform or None) per requested name, in the requested order.
 
     A name present in the manifest is used as it is (a release's own `x|mirror` rows included); else
@@ -116,7 +121,7 @@ def resolve_speakers(manifest: pd.DataFrame, speakers, known=None) -> list[tuple
         raise ValueError("no speaker requested")
     if len(set(names)) != len(names):
         raise ValueError(f"a speaker is requested twice: {names}")
-    out = []
+    out: list[tuple[str, str, str | None]] = []
     for name in names:
         name = str(name)
         if name in present:
@@ -132,7 +137,7 @@ def resolve_speakers(manifest: pd.DataFrame, speakers, known=None) -> list[tuple
     return out
 
 
-def available_speakers(source) -> list[str]:
+def available_speakers(source: str | os.PathLike | Source) -> list[str]:
     """Every speaker name the source can serve: each base speaker present, each followed by its 4 virtual
     variants (`|mirror`, `|leftarm`, `|rightarm`, `|botharm`), in PATS order; then names with a `|` that
     the source holds itself (a release's transform rows)."""
@@ -165,7 +170,8 @@ def _sample_rates(rows: pd.DataFrame) -> np.ndarray:
     return sr
 
 
-def _read_each(source, ids: list[str], key: str, starts: np.ndarray, out: np.ndarray, slots: list[int]) -> None:
+def _read_each(source: Source, ids: list[str], key: str, starts: np.ndarray, out: np.ndarray,
+               slots: Sequence[int]) -> None:
     """`read_batch` for a source that has only `read`: window by window."""
     n = out.shape[1]
     for slot, iid, s in zip(slots, ids, np.asarray(starts).tolist()):
@@ -178,7 +184,8 @@ class Selection:
     """The units of a dataset, (interval, requested speaker) pairs, as arrays, and reading their rows with
     the speaker's transform applied. Shared by PATSDataset and compute_stats."""
 
-    def __init__(self, source, speakers, split, modalities, in_memory: bool = False):
+    def __init__(self, source: Source, speakers: str | Iterable[str], split: str | Iterable[str] | None,
+                 modalities: str | Iterable[str], in_memory: bool = False):
         import pandas as pd
 
         self.source = source
@@ -304,7 +311,7 @@ class Selection:
             if read_batch is not None:
                 read_batch(ids, key, first, out, slots)
             else:
-                _read_each(self.source, ids, key, first, out, range(len(ids)) if every else slots)
+                _read_each(self.source, ids, key, first, out, range(len(ids)) if slots is None else slots)
         for j in np.flatnonzero(tail).tolist():
             x, m = out[j], int(length[j] - starts[j])  # rows [a, L) are the last m of those read
             last = x[n - 1].copy()
@@ -325,7 +332,7 @@ class Selection:
         plan, rest = self._arm_info(u, key)
         return tf.arm_variant(x, transform, plan, rest, positions)
 
-    def _arm_info(self, u: int, key: str):
+    def _arm_info(self, u: int, key: str) -> tuple[tuple[str, str], tuple[np.ndarray, np.ndarray] | None]:
         sid = self.src_id[u]
         if (sid, key) not in self._arm:
             if (sid, None) not in self._arm:

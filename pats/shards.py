@@ -15,6 +15,7 @@ from . import atomic
 
 if TYPE_CHECKING:
     import pandas as pd
+    from numpy.typing import DTypeLike
 
 SCHEMA_VERSION = 1
 #: The values of the manifest's `split` column (and of the interval table's `dataset`), the original loader's.
@@ -27,7 +28,7 @@ _FLUSH_BYTES = 64 << 20  # a writer holds at most this much before appending it 
 
 #: Every array key of a shard: (group sharing offsets, shape of one row, dtype, rows per chunk).
 #: Arrays of one group have the same length for every interval and one offset column in the manifest.
-KEYS: dict[str, tuple[str, tuple[int, ...], object, int]] = {
+KEYS: dict[str, tuple[str, tuple[int, ...], DTypeLike, int]] = {
     "pose/data": ("pose", (104,), np.float32, 128),
     "pose/normalize": ("pose", (104,), np.float32, 128),
     "pose/confidence": ("pose", (104,), np.float32, 128),
@@ -67,6 +68,7 @@ MANIFEST_COLUMNS: tuple[str, ...] = (
 
 def checksum(array: np.ndarray) -> str:
     """CRC-32 (hex) of an array's bytes (strings as UTF-8, NUL-separated): detects damage, cheaply."""
+    data: bytes | memoryview
     if array.dtype.kind in "OUS":
         data = "\x00".join(str(x) for x in array.tolist()).encode()
     else:
@@ -107,7 +109,7 @@ def key_dtypes(declared: dict | str | None = None) -> dict[str, np.dtype]:
 class ShardWriter:
     """Appends intervals to a new shard; the file appears under its final name only when complete."""
 
-    def __init__(self, path: str | os.PathLike, attrs: dict, dtypes: dict[str, object] | None = None):
+    def __init__(self, path: str | os.PathLike, attrs: dict, dtypes: dict[str, DTypeLike] | None = None):
         """`dtypes`: keys held in a wider dtype than the schema's ({key: dtype}, from WIDE_DTYPES)."""
         self.path = Path(path)
         declared = {k: np.dtype(v).name for k, v in (dtypes or {}).items()}

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
+from collections.abc import Iterable
 from pathlib import Path
 
 import h5py
@@ -10,7 +12,7 @@ import numpy as np
 
 from . import atomic
 from . import shards
-from .selection import DEFAULT_MODALITIES, FPS, FRAME_KEYS, INT_KEYS, _group, Selection, _splits, open_source
+from .selection import DEFAULT_MODALITIES, FPS, FRAME_KEYS, INT_KEYS, _group, Selection, Source, _splits, open_source
 
 
 class _Moments:
@@ -49,7 +51,7 @@ def stats_frames(sel: Selection, u: int, key: str, window: int) -> tuple[int, in
 
 def _compute(sel: Selection, window: int) -> dict[str, tuple[np.ndarray, np.ndarray, int]]:
     keys = [k for k in sel.keys if k not in INT_KEYS]
-    acc = {k: None for k in keys}
+    acc: dict[str, _Moments | None] = {k: None for k in keys}
     for u in range(len(sel)):
         for key in keys:
             a, b = stats_frames(sel, u, key, window)
@@ -57,9 +59,10 @@ def _compute(sel: Selection, window: int) -> dict[str, tuple[np.ndarray, np.ndar
                 continue
             x = sel.rows(u, key, a, b)
             x = x.reshape(len(x), -1)
-            if acc[key] is None:
-                acc[key] = _Moments(x.shape[1])
-            acc[key].add(x)
+            m = acc[key]
+            if m is None:
+                m = acc[key] = _Moments(x.shape[1])
+            m.add(x)
     out = {}
     for key, m in acc.items():
         if m is None:
@@ -68,19 +71,20 @@ def _compute(sel: Selection, window: int) -> dict[str, tuple[np.ndarray, np.ndar
     return out
 
 
-def _stats_digest(source, sel: Selection, split, window: int) -> str:
+def _stats_digest(source: Source, sel: Selection, split: str | Iterable[str] | None, window: int) -> str:
     m = source.manifest
     cols = ["interval_id", "speaker", "split", "status", "n_frames"]
     cols += [c for c in dict.fromkeys(f"{_group(k)}_length" for k in sel.keys) if c in m]
     table = m[[c for c in cols if c in m]].astype(str)
     manifest_digest = hashlib.sha256(table.to_csv(index=False).encode()).hexdigest()
+    splits = _splits(split)
     request = {"version": 1, "speakers": sorted(sel.speakers), "modalities": sorted(sel.keys),
-               "split": sorted(_splits(split)) if _splits(split) is not None else None,
+               "split": sorted(splits) if splits is not None else None,
                "window": int(window), "manifest": manifest_digest}
     return hashlib.sha256(json.dumps(request, sort_keys=True).encode()).hexdigest()[:24]
 
 
-def _cache_dir(source, cache_dir) -> Path | None:
+def _cache_dir(source: Source, cache_dir: str | os.PathLike | None) -> Path | None:
     if cache_dir is not None:
         return Path(cache_dir)
     path = getattr(source, "path", None)
@@ -89,8 +93,9 @@ def _cache_dir(source, cache_dir) -> Path | None:
     return None
 
 
-def stats_path(source, speakers="all", modalities=DEFAULT_MODALITIES, split="train", window: int = 64,
-               cache_dir=None) -> Path | None:
+def stats_path(source: str | os.PathLike | Source, speakers: str | Iterable[str] = "all",
+               modalities: str | Iterable[str] = DEFAULT_MODALITIES, split: str | Iterable[str] | None = "train",
+               window: int = 64, cache_dir: str | os.PathLike | None = None) -> Path | None:
     """Where compute_stats caches these statistics (None: not cached)."""
     source = open_source(source, speakers, modalities)
     folder = _cache_dir(source, cache_dir)
@@ -100,19 +105,21 @@ def stats_path(source, speakers="all", modalities=DEFAULT_MODALITIES, split="tra
     return folder / f"{_stats_digest(source, sel, split, window)}.h5"
 
 
-def read_stats(path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def read_stats(path: str | os.PathLike) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """A statistics file (ours or a Mix-StAGE muvar file): key -> (mean, var), as float32 (1, 1, F)."""
-    out = {}
+    out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     with h5py.File(path, "r") as f:
-        def visit(name, obj):
+        def visit(name: str, obj: h5py.Group | h5py.Dataset) -> None:
             if isinstance(obj, h5py.Group) and "mean" in obj and "var" in obj:
                 out[name] = (obj["mean"][()].astype(np.float32), obj["var"][()].astype(np.float32))
         f.visititems(visit)
     return out
 
 
-def compute_stats(source, speakers="all", modalities=DEFAULT_MODALITIES, split="train", window: int = 64,
-                  cache_dir=None, recompute: bool = False) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def compute_stats(source: str | os.PathLike | Source, speakers: str | Iterable[str] = "all",
+                  modalities: str | Iterable[str] = DEFAULT_MODALITIES, split: str | Iterable[str] | None = "train",
+                  window: int = 64, cache_dir: str | os.PathLike | None = None,
+                  recompute: bool = False) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Per-feature mean and (population) variance of each float modality, key -> (mean, var), float32 arrays
     of shape (1, 1, F) over the full F features (the layout of Mix-StAGE's muvar files).
 

@@ -57,7 +57,7 @@ class TranscriptError(ValueError):
         super().__init__(message)
         self.code = code
 
-    def __reduce__(self):  # keep the code across processes
+    def __reduce__(self) -> tuple[type, tuple[str, str]]:  # keep the code across processes
         return type(self), (str(self), self.code)
 
 

@@ -116,6 +116,8 @@ def arm_variant(pose: np.ndarray, transform: str, plan: tuple[str, str],
     """
     active, rest_side = plan
     out = np.array(pose, copy=True)
+    targets: tuple[str, ...]
+    still: str | None
     if transform == "botharm":
         targets, still = ("R", "L"), None
     elif transform == "rightarm":

@@ -42,6 +42,10 @@ class Report:
     problems: list[Problem] = field(default_factory=list)
 
 
+#: Where the checks report a problem (`Report.problems.append`).
+_Add = Callable[[Problem], None]
+
+
 def validate(corpus_path: str | os.PathLike, progress: Callable[[int, int], None] | None = None) -> Report:
     """Check every shard (schema, index, checksums) and every manifest row (shard, span, lengths, status);
     `progress(done, total)` after each shard checked."""
@@ -71,7 +75,7 @@ def _rel(path: Path, root: Path) -> str:
     return str(path.relative_to(root))
 
 
-def _read_manifest(root: Path, add) -> pd.DataFrame | None:
+def _read_manifest(root: Path, add: _Add) -> pd.DataFrame | None:
     path = root / shards.MANIFEST
     if not (root / shards.CORPUS_JSON).is_file():
         add(Problem(shards.CORPUS_JSON, "", "missing: not a finished pats corpus"))
@@ -92,7 +96,7 @@ def _read_manifest(root: Path, add) -> pd.DataFrame | None:
 
 # ------------------------------------------------------------------------------------------------- shards
 
-def _check_shard(path: Path, rel: str, add) -> list[dict] | None:
+def _check_shard(path: Path, rel: str, add: _Add) -> list[dict] | None:
     """Problems of one shard file; its records when its index is readable, else None."""
     try:
         with h5py.File(path, "r") as h5:
@@ -102,7 +106,7 @@ def _check_shard(path: Path, rel: str, add) -> list[dict] | None:
         return None
 
 
-def _check_open_shard(h5: h5py.File, rel: str, add) -> list[dict] | None:
+def _check_open_shard(h5: h5py.File, rel: str, add: _Add) -> list[dict] | None:
     if h5.attrs.get("schema_version") != shards.SCHEMA_VERSION:
         add(Problem(rel, "attrs", f"schema_version {h5.attrs.get('schema_version')!r}, "
                                   f"expected {shards.SCHEMA_VERSION}"))
@@ -138,7 +142,7 @@ def _check_open_shard(h5: h5py.File, rel: str, add) -> list[dict] | None:
     return records
 
 
-def _check_dataset(h5: h5py.File, key: str, rel: str, add, dtypes: dict[str, np.dtype]) -> bool:
+def _check_dataset(h5: h5py.File, key: str, rel: str, add: _Add, dtypes: dict[str, np.dtype]) -> bool:
     """Whether dataset `key` exists with the schema's row shape and dtype (or the wider one the shard declares)."""
     _, shape, dtype, _ = shards.KEYS[key]
     dtype = dtypes.get(key, dtype)
@@ -156,7 +160,7 @@ def _check_dataset(h5: h5py.File, key: str, rel: str, add, dtypes: dict[str, np.
     return True
 
 
-def _check_spans(h5: h5py.File, records: list[dict], rel: str, add) -> None:
+def _check_spans(h5: h5py.File, records: list[dict], rel: str, add: _Add) -> None:
     """The records' offsets and lengths tile each group's datasets, which are of one length per group."""
     for group, keys in shards.GROUP_KEYS.items():
         lengths = {len(h5[k]) for k in keys}
@@ -175,7 +179,7 @@ def _check_spans(h5: h5py.File, records: list[dict], rel: str, add) -> None:
                 add(Problem(rel, group, f"{min(lengths)} rows stored, the index accounts for {end}"))
 
 
-def _check_checksums(h5: h5py.File, record: dict, rel: str, add) -> None:
+def _check_checksums(h5: h5py.File, record: dict, rel: str, add: _Add) -> None:
     sums = record.get("checksums") or {}
     for key, (group, *_) in shards.KEYS.items():
         offset, length = record[f"{group}_offset"], record[f"{group}_length"]
@@ -193,7 +197,8 @@ def _check_checksums(h5: h5py.File, record: dict, rel: str, add) -> None:
 
 # ----------------------------------------------------------------------------------------------- manifest
 
-def _check_manifest(manifest: pd.DataFrame, files: list[str], indexes: dict[str, list[dict]], add) -> None:
+def _check_manifest(manifest: pd.DataFrame, files: list[str], indexes: dict[str, list[dict]],
+                    add: _Add) -> None:
     where = shards.MANIFEST
     if not manifest["row"].is_unique:
         add(Problem(where, "row", "duplicate row numbers"))
@@ -216,7 +221,7 @@ def _check_manifest(manifest: pd.DataFrame, files: list[str], indexes: dict[str,
             add(Problem(f"{shards.SHARDS_DIR}/{name}", f"{shards._INDEX} {key[1]!r}", "interval not in the manifest"))
 
 
-def _check_row(row: dict, by_id: dict[str, dict], add) -> None:
+def _check_row(row: dict, by_id: dict[str, dict], add: _Add) -> None:
     """One manifest row: status and missing agree with the lengths, and equal its record in its shard."""
     where = f"row {row['row']} ({row['interval_id']!r})"
     problem = lambda message: add(Problem(shards.MANIFEST, where, message))  # noqa: E731

@@ -130,8 +130,9 @@ def _table_row(row: pd.Series, orig: dict | None) -> dict[str, str]:
 
 
 def _release_arrays(source: Corpus | Release, interval_id: str, keys: list[str],
-                    released: dict | None = None) -> tuple[dict, pd.DataFrame | None]:
-    arrays, words = {}, None
+                    released: dict | None = None) -> tuple[dict[str, np.ndarray], pd.DataFrame | None]:
+    arrays: dict[str, np.ndarray] = {}
+    words: pd.DataFrame | None = None
     released = released or {}
     dtypes = released.get("dtypes") or {}
     for key in keys:
@@ -232,7 +233,8 @@ def write_release(source: Corpus | Release | str | os.PathLike, out: str | os.Pa
         raise ReleaseError(f"{out}: cannot create the output folder ({exc.strerror})") from None
     if progress:
         progress(0, len(plan))
-    main, transforms = [], []
+    main: list[dict[str, str]] = []
+    transforms: list[dict[str, str]] = []
     for i, (row, keys) in enumerate(plan):
         iid, speaker = str(row["interval_id"]), str(row["speaker"])
         folder = out / PROCESSED / speaker

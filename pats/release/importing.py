@@ -136,8 +136,8 @@ def import_release(pats_dir: str | os.PathLike, out: str | os.PathLike,
         summary.shards_written += 1
     release.close()
     rows += [r for r in manifest.to_dict("records") if r["status"] == "rejected"]
-    for r in rows:
-        r.pop("checksums", None)
+    for rec in rows:
+        rec.pop("checksums", None)
     manifest = write_corpus_files(out, rows, release.reject_list, Vocabulary([]), {
         "source": "pats-release", "source_table": RELEASE_TABLE, "params": params, "dtypes": declared,
         "shards": [name for name, _ in plan]})

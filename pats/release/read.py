@@ -7,9 +7,10 @@ import os
 import re
 import stat
 from collections import OrderedDict
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import h5py
 import numpy as np
@@ -29,6 +30,9 @@ from .layout import (
     RELEASE_TABLE, ReleaseError, TRANSFORMS_TABLE, _BadFrames, _INDEX_VERSION, _OPEN_FDS, _OPEN_FILES,
     _WORD_TABLES, _read_table, _speaker_filter, default_index_dir, read_missing,
 )
+
+if TYPE_CHECKING:
+    from numpy.typing import DTypeLike
 
 # --------------------------------------------------------------------------------------------------------
 # What an interval file holds: its "facts", read once and kept in the folder's index.
@@ -189,6 +193,7 @@ class _Index:
     """The facts of a release folder's interval files (`_scan_file`), one row per file, as numpy columns:
     kept as .npz (no pickles) between runs, and reused for a file while its size and mtime are unchanged."""
 
+    _EMPTY: dict[str, tuple[DTypeLike, tuple[int, ...]]]
     _EMPTY = {"rel": ("U1", ()), "stamp": (np.int64, (2,)), "error": ("U1", ()), "ndim": (np.int8, (_NK,)),
               "shape": (np.int64, (_NK, _DIMS)), "dtype": ("U1", (_NK,)), "offset": (np.int64, (_NK,)),
               "meta": (bool, ()), "words": (np.int64, ()), "words_error": ("U1", ()), "check": ("U1", ())}
@@ -222,7 +227,8 @@ class _Index:
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             with atomic.replacing(path, unique=True, suffix=".npz") as tmp:
-                np.savez(tmp, version=np.int64(_INDEX_VERSION), **cols)
+                # mypy: **cols might hold savez's allow_pickle; it holds the columns only
+                np.savez(tmp, version=np.int64(_INDEX_VERSION), **cols)  # type: ignore[arg-type]
         except OSError:
             pass  # the index only saves time: a folder it cannot be written to costs a rescan next time
 
@@ -280,8 +286,9 @@ class _Index:
             new["words_error"][j] = "\t".join(facts["words_error"]) if facts["words_error"] else ""
             new["check"][j] = "?" if facts["check"] is None else "\t".join(facts["check"])
         first = len(self.cols["rel"])
-        for k in self.cols:
-            self.cols[k] = np.concatenate([self.cols[k], new[k].astype(str) if new[k].dtype == object else new[k]])
+        for col in self.cols:
+            self.cols[col] = np.concatenate([self.cols[col], new[col].astype(str) if new[col].dtype == object
+                                             else new[col]])
         rows = np.arange(first, first + n, dtype=np.int64)
         for (rel, _, _), i in zip(items, rows.tolist()):
             self.pos[rel] = i
@@ -655,8 +662,8 @@ class Release(IntervalSource):
             return None
         out = np.empty((count,) + tuple(shards.KEYS[key][1]), self._dtype_list[self._dt[p, k]])
         size = out.nbytes
-        if size and os.preadv(self._fd(p), [memoryview(out.reshape(-1).view(np.uint8))],
-                              offset + first * (size // count)) != size:
+        if size and os.preadv(self._fd(p), [memoryview(out.reshape(-1).view(np.uint8))],  # type: ignore[arg-type]
+                              offset + first * (size // count)) != size:  # (numpy: __buffer__ on 3.12+ only)
             raise ReleaseError(f"{self._paths[p]}: shorter than its {key} (truncated?); open the release again")
         return out
 
@@ -682,7 +689,7 @@ class Release(IntervalSource):
         return self._file(self._rel[p])[key][start:stop] if x is None else x
 
     def read_batch(self, interval_ids: list[str], key: str, starts: np.ndarray, out: np.ndarray,
-                   slots: list[int] | None = None) -> None:
+                   slots: Sequence[int] | None = None) -> None:
         """Rows [starts[i], starts[i] + out.shape[1]) of `key` of interval_ids[i] into out[slots[i]] (out
         C-contiguous; slots: default 0, 1, ...), cast to out's dtype: one read a window from the interval's
         file. Every row asked for must exist."""
@@ -702,7 +709,7 @@ class Release(IntervalSource):
         fast = ((p >= 0) & (self._off[p, k] >= 0) & (self._dt[p, k] == self._dtype_code.get(out.dtype, -2))
                 & (starts >= 0) & (starts + n <= self._len[p, g]))
         byte = self._off[p, k] + starts * (size // max(n, 1))
-        flat = memoryview(out.reshape(-1).view(np.uint8))
+        flat = memoryview(out.reshape(-1).view(np.uint8))  # type: ignore[arg-type]  # numpy: __buffer__ on 3.12+ only
         for slot, pi, b, ok, iid, s in zip(slots, p.tolist(), byte.tolist(), fast.tolist(), interval_ids,
                                            starts.tolist()):
             if not ok:

@@ -12,6 +12,7 @@ import math
 import pickle
 import struct
 from collections.abc import Iterable
+from typing import NoReturn
 
 import h5py
 import numpy as np
@@ -42,7 +43,7 @@ class _Refused(Exception):
 class _NDArray:
     """Stands for `numpy.ndarray` inside a pickle: it may only be passed to `_reconstruct`, never called."""
 
-    def __new__(cls, *args, **kwargs):
+    def __new__(cls, *args: object, **kwargs: object) -> NoReturn:
         raise _Refused("the pickle calls numpy.ndarray directly")
 
 
@@ -106,14 +107,14 @@ _ALLOWED = {
 class _WordUnpickler(pickle.Unpickler):
     """Admits only numpy's reconstruction of a 1-D or 2-D object array, replaced by stand-ins that run nothing."""
 
-    def find_class(self, module: str, name: str):
+    def find_class(self, module: str, name: str) -> object:
         try:
             return _ALLOWED[(module, name)]
         except KeyError:
             raise _Refused(f"the pickle names {module}.{name}; only numpy's object-array reconstruction "
                            "is allowed") from None
 
-    def persistent_load(self, pid):
+    def persistent_load(self, pid: object) -> NoReturn:
         raise _Refused("the pickle uses a persistent id")
 
 
@@ -322,7 +323,7 @@ def pytables_group(group: h5py.Group) -> None:
     _pytables_node(group, "GROUP", "1.0")
 
 
-def _array_node(group: h5py.Group, name: str, data: np.ndarray, tid=None) -> h5py.Dataset:
+def _array_node(group: h5py.Group, name: str, data: np.ndarray, tid: h5py.h5t.TypeID | None = None) -> h5py.Dataset:
     tid = tid or h5py.h5t.py_create(data.dtype)
     space = h5py.h5s.create_simple(data.shape)
     dsid = h5py.h5d.create(group.id, name.encode(), tid, space)

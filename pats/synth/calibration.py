@@ -9,12 +9,16 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, cast
 
 import h5py
 import numpy as np
 
 from .. import metrics as pm
 from .. import skeleton as sk
+
+if TYPE_CHECKING:
+    from ..corpus import Corpus
 
 WINDOW = 64
 #: Joints whose spread the calibration holds: elbows, wrists and a few hand points of each hand.
@@ -59,7 +63,7 @@ def joint_std(intervals: Sequence[np.ndarray]) -> dict[str, tuple[float, float]]
     return {name: (float(sd[j, 0]), float(sd[j, 1])) for name, j in _J.items() if j != sk.NECK}
 
 
-def _pcts(x: np.ndarray, q=(10, 50, 90)) -> list[float]:
+def _pcts(x: np.ndarray, q: Sequence[float] = (10, 50, 90)) -> list[float]:
     x = np.asarray(x, dtype=np.float64)
     return [float(v) for v in np.percentile(x, q)] if x.size else [float("nan")] * len(q)
 
@@ -67,10 +71,10 @@ def _pcts(x: np.ndarray, q=(10, 50, 90)) -> list[float]:
 def motion_statistics(intervals: Sequence[np.ndarray], window: int = WINDOW) -> dict:
     """The calibration statistics of a set of ``pose/normalize`` intervals (each (T, 104), 15 fps)."""
     xys = [_xy(p) for p in intervals if len(p) >= 3]
-    speed = {w: [] for w in ("RWrist", "LWrist")}
-    acc = {w: [] for w in ("RWrist", "LWrist")}
-    jitter = {"R": [], "L": []}
-    shifts = {w: [] for w in ("RWrist", "LWrist")}
+    speed: dict[str, list[np.ndarray]] = {w: [] for w in ("RWrist", "LWrist")}
+    acc: dict[str, list[np.ndarray]] = {w: [] for w in ("RWrist", "LWrist")}
+    jitter: dict[str, list[np.ndarray]] = {"R": [], "L": []}
+    shifts: dict[str, list[np.ndarray]] = {w: [] for w in ("RWrist", "LWrist")}
     for xy in xys:
         for w in speed:
             p = xy[:, _J[w]]
@@ -98,7 +102,8 @@ def motion_statistics(intervals: Sequence[np.ndarray], window: int = WINDOW) -> 
     return out
 
 
-def corpus_intervals(corpus, speakers: Sequence[str] | None = None, split: str | None = None) -> dict[str, list[np.ndarray]]:
+def corpus_intervals(corpus: Corpus | str | os.PathLike, speakers: Sequence[str] | None = None,
+                     split: str | None = None) -> dict[str, list[np.ndarray]]:
     """Per speaker, the ``pose/normalize`` arrays of a corpus' complete intervals."""
     from ..corpus import Corpus
     c = corpus if isinstance(corpus, Corpus) else Corpus(corpus)
@@ -135,7 +140,8 @@ def loudness_speed_correlation(pairs: Sequence[tuple[np.ndarray, np.ndarray]], l
     xs, ys = [], []
     for pose, log_mel in pairs:
         xy = _xy(pose)
-        speed = sum(np.linalg.norm(np.diff(xy[:, _J[w]], axis=0), axis=1) for w in ("RWrist", "LWrist"))
+        speed = cast(np.ndarray, sum(np.linalg.norm(np.diff(xy[:, _J[w]], axis=0), axis=1)
+                                     for w in ("RWrist", "LWrist")))  # the sum of two arrays
         loud = _log_mel_at_pose_frames(log_mel, len(pose))[1:]
         if lag:
             loud, speed = loud[:-lag], speed[lag:]
@@ -145,7 +151,7 @@ def loudness_speed_correlation(pairs: Sequence[tuple[np.ndarray, np.ndarray]], l
     return float(np.corrcoef(x, y)[0, 1])
 
 
-def _fmt_pair(v) -> str:
+def _fmt_pair(v: Sequence[float]) -> str:
     return f"{v[0]:.0f}, {v[1]:.0f}"
 
 

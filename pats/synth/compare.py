@@ -36,8 +36,8 @@ def pose_statistics(xy: np.ndarray, conf: np.ndarray) -> dict:
         positions[name] = {"x": _summary(rel_s[ok, j, 0]), "y": _summary(rel_s[ok, j, 1])}
     out["position_in_shoulders"] = positions
     hands = {}
-    for side, idx in (("left", sk.LEFT_HAND), ("right", sk.RIGHT_HAND)):
-        idx = list(idx)
+    for side, hand in (("left", sk.LEFT_HAND), ("right", sk.RIGHT_HAND)):
+        idx = list(hand)
         c = conf[:, idx]
         full = (c > 0).all(axis=1) & both
         pts = rel_s[full][:, idx]

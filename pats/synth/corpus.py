@@ -24,7 +24,7 @@ from ..shards import SPLITS
 from . import openpose_writer as opw
 from . import speech as sp
 from . import transcript_writer as tw
-from .gestures import SHAPES, render_gestures
+from .gestures import SHAPES, GestureTrack, render_gestures
 from .openpose_writer import Noise
 from .styles import DEFAULT_SPEAKERS, FRAME_SIZE, STYLE_FIELD_DOCS, Style, resolve_styles
 
@@ -239,7 +239,8 @@ class CorpusWriter:
         self._write_truth(spec, plan, envelope, track, obs, nobody)
         return {"plan": plan, "track": track}
 
-    def _write_truth(self, spec: VideoSpec, plan: sp.SpeechPlan, envelope: np.ndarray, track, obs, nobody: bool) -> None:
+    def _write_truth(self, spec: VideoSpec, plan: sp.SpeechPlan, envelope: np.ndarray, track: GestureTrack,
+                     obs: opw.Observation, nobody: bool) -> None:
         g = self.truth.require_group("videos").create_group(spec.video)
         g.attrs.update({
             "speaker": spec.style.name, "video_fn": spec.video_fn, "split": spec.split, "fps": spec.fps,

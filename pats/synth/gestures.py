@@ -141,7 +141,7 @@ def detect_strokes(envelope: np.ndarray, audio: np.ndarray, sr: int, style: Styl
     win = np.hanning(7)
     env = np.convolve(envelope.astype(np.float64), win / win.sum(), mode="same")
     peaks, _ = signal.find_peaks(env, height=0.25, prominence=0.03)
-    empty = Strokes(*(np.zeros(0) for _ in range(2)), np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0),
+    empty = Strokes(np.zeros(0), np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0),
                     np.zeros(0, dtype=bool))
     if len(peaks) == 0:
         return empty
@@ -409,8 +409,12 @@ def render_gestures(style: Style, plan: SpeechPlan, envelope: np.ndarray, audio:
     )
 
 
-def _render_body(style: Style, drive: _Drive, t, fps, n, scale, neck_px, yaw, envelope, shapes,
-                 arms, primary, rest, hold, sec_gain, free_noise, head_noise, frame_size) -> dict:
+def _render_body(style: Style, drive: _Drive, t: np.ndarray, fps: float, n: int, scale: float, neck_px: np.ndarray,
+                 yaw: np.ndarray, envelope: np.ndarray, shapes: list[Shape], arms: dict[str, float],
+                 primary: dict[str, bool], rest: np.ndarray, hold: np.ndarray, sec_gain: float,
+                 free_noise: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]],
+                 head_noise: tuple[np.ndarray, np.ndarray],
+                 frame_size: tuple[int, int]) -> dict:
     """Pose, BODY_25, visibility, face and wrist speed of one rendering of a video's motion."""
     strokes, act = drive.strokes, drive.act
     # per-stroke displacement (arm-local) and engagement, evaluated once on each stroke's window
@@ -481,11 +485,11 @@ def _render_body(style: Style, drive: _Drive, t, fps, n, scale, neck_px, yaw, en
         "RAnkle": (-0.55, 7.3, -0.05) if standing else (-0.6, 5.0, 1.7),
         "LAnkle": (0.55, 7.3, -0.05) if standing else (0.6, 5.0, 1.7),
     }
-    for side, sx in (("L", 1.0), ("R", -1.0)):
-        ax, ay, az = legs[f"{side}Ankle"]
-        legs[f"{side}BigToe"] = (ax + 0.05 * sx, ay + 0.35, az + 0.5)
-        legs[f"{side}SmallToe"] = (ax + 0.25 * sx, ay + 0.33, az + 0.4)
-        legs[f"{side}Heel"] = (ax, ay + 0.3, az - 0.15)
+    for leg, sx in (("L", 1.0), ("R", -1.0)):
+        ax, ay, az = legs[f"{leg}Ankle"]
+        legs[f"{leg}BigToe"] = (ax + 0.05 * sx, ay + 0.35, az + 0.5)
+        legs[f"{leg}SmallToe"] = (ax + 0.25 * sx, ay + 0.33, az + 0.4)
+        legs[f"{leg}Heel"] = (ax, ay + 0.3, az - 0.15)
     for name, p in legs.items():
         body[name] = np.broadcast_to(np.array(p), (n, 3)).copy()
 

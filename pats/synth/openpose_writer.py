@@ -165,6 +165,7 @@ def observe(track: GestureTrack, noise: Noise, rng: np.random.Generator, face_mo
         hidden |= outside
     body[hidden] = 0.0
     if face_mode == "zeros":
+        assert face is not None  # made for every face_mode but "off"
         face[:] = 0.0
     for k, side in enumerate(("R", "L")):
         h = hands[side]
@@ -196,8 +197,8 @@ def observe(track: GestureTrack, noise: Noise, rng: np.random.Generator, face_mo
                        second=second, second_first=second_first, second_person=other)
 
 
-def _second_person(body: np.ndarray, hands: dict, face: np.ndarray | None, rng: np.random.Generator,
-                   frame_size: tuple[int, int]):
+def _second_person(body: np.ndarray, hands: dict[str, np.ndarray], face: np.ndarray | None, rng: np.random.Generator,
+                   frame_size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray]:
     """Someone else in the frame: a smaller, dimmer copy of the speaker on the other side, nearly still."""
     W, H = frame_size
     n = body.shape[0]
@@ -269,6 +270,7 @@ def format_frames(obs: Observation, face_mode: str) -> list[str]:
     rows = _rows(obs.body, face, obs.hand_left, obs.hand_right)
     other_rows = None
     if obs.second.any():
+        assert obs.second_person is not None  # `observe` makes one wherever there are second-person frames
         b2, f2, hl2, hr2 = obs.second_person
         other_rows = _rows(b2, f2 if face_mode != "off" else None, hl2, hr2)
     out = []

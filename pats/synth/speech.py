@@ -144,6 +144,7 @@ def _phones_of(word: Word, syl_times: list[tuple[float, float]]) -> list[tuple[s
 def plan_speech(duration: float, style: Style, rng: np.random.Generator) -> SpeechPlan:
     """Phrases of words of syllables filling `duration` seconds, separated by pauses, on a 10 ms grid."""
     t = _q(rng.uniform(0.25, 0.8))
+    phrases: list[tuple[float, float]]
     phrases, words, word_phrase, word_syl, phones = [], [], [], [], []
     syl_rows, syl_vowel, syl_stress, syl_gain = [], [], [], []
     base = 1.0 / style.syllable_rate_hz
@@ -243,12 +244,12 @@ def synthesize_audio(plan: SpeechPlan, style: Style, sr: int, rng: np.random.Gen
     f0 *= 1.0 + 0.01 * np.convolve(rng.standard_normal(nc), np.hanning(51) / np.hanning(51).sum(), mode="same")
 
     pos = np.arange(n_int) * (ctrl_rate / r)
-    i0 = np.minimum(pos.astype(np.int64), nc - 2)
-    frac = pos - i0
+    i_lo = np.minimum(pos.astype(np.int64), nc - 2)
+    frac = pos - i_lo
 
     def up(x: np.ndarray) -> np.ndarray:
-        lo = x[i0]
-        return lo + frac * (x[i0 + 1] - lo)
+        lo = x[i_lo]
+        return lo + frac * (x[i_lo + 1] - lo)
 
     phase = np.cumsum(up(f0) / r)
     source = 2.0 * (phase - np.floor(phase)) - 1.0  # sawtooth: all harmonics
@@ -347,6 +348,7 @@ class EspeakVoice:
         if text not in self._cache:
             import soundfile as sf
 
+            assert self._exe is not None  # __init__ raised otherwise
             wav = subprocess.run(
                 [self._exe, "-v", self.voice, "-s", str(self.speed), "-p", str(self.pitch), "--stdout", text],
                 check=True, capture_output=True,
@@ -371,6 +373,7 @@ def espeak_speech(plan: SpeechPlan, voice: EspeakVoice, rng: np.random.Generator
     sr = voice.sr
     n = int(round(plan.duration * sr))
     out = np.zeros(n)
+    phrases: list[tuple[float, float]]
     words, word_phrase, phones, phrases = [], [], [], []
     t = float(plan.phrases[0, 0]) if len(plan.phrases) else 0.0
     for pi in range(len(plan.phrases)):

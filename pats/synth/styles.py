@@ -9,6 +9,7 @@ from __future__ import annotations
 import re
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, fields
+from typing import Any, cast
 
 PRIMARY_ARMS = ("left", "right", "both")
 FREQUENCIES = ("low", "high")
@@ -148,8 +149,8 @@ class Style:
     def effective_secondary_axes(self) -> tuple[float, float, float]:
         """Relative free motion per axis of the non-primary arm actually used."""
         if self.secondary_axes is not None:
-            return tuple(float(a) for a in self.secondary_axes)
-        return tuple(0.6 * float(a) for a in self.wander_axes)
+            return cast("tuple[float, float, float]", tuple(float(a) for a in self.secondary_axes))
+        return cast("tuple[float, float, float]", tuple(0.6 * float(a) for a in self.wander_axes))
 
     def _or_frequency_default(self, value: float | None, key: str) -> float:
         return _FREQUENCY_PARAMS[self.frequency][key] if value is None else float(value)
@@ -240,7 +241,7 @@ STYLE_FIELD_DOCS: dict[str, str] = {
     "effective": "the values actually used once the null fields are derived from the labels",
 }
 
-def _preset(name: str, **kw) -> Style:
+def _preset(name: str, **kw: Any) -> Style:
     return Style(name=name, **kw)
 
 
