@@ -4,7 +4,9 @@ from __future__ import annotations
 import os
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, TypeVar, cast
 
 import click
 
@@ -14,6 +16,12 @@ from pats.registry import (
 )
 from pats.suites import SUITES
 
+if TYPE_CHECKING:
+    from click._termui_impl import ProgressBar
+
+    from pats.corpus import Corpus
+
+_T = TypeVar("_T")
 
 #: Seconds between progress lines where stderr is not a terminal (a log file, a pipe); 0 turns them off.
 PROGRESS_ENV = "PATS_PROGRESS_SECONDS"
@@ -45,7 +53,7 @@ def _duration(seconds: float) -> str:
     return f"{s // 3600}h{s % 3600 // 60:02d}m"
 
 
-def _isatty(stream) -> bool:
+def _isatty(stream: Any) -> bool:
     try:
         return bool(stream.isatty())
     except (AttributeError, ValueError):
@@ -57,7 +65,13 @@ class _Bar:
     file, a pipe) a line with the count, rate and ETA every $PATS_PROGRESS_SECONDS seconds, and one at the
     end of a stage that lasted that long."""
 
-    def __init__(self, label: str, unit: str = ""):
+    bar: ProgressBar[int] | None
+    total: int | None
+    start: float | None
+    first: int | None
+    last: float | None
+
+    def __init__(self, label: str, unit: str = "") -> None:
         self.label, self.unit, self.bar, self.done, self.total = label, unit, None, 0, None
         self.tty = _isatty(sys.stderr)
         self.every = _progress_seconds()
@@ -76,6 +90,7 @@ class _Bar:
         now = self.clock()
         if self.start is None:  # rates count from here: a resumed stage starts part done
             self.start, self.first, self.last = now, done, now
+        assert self.last is not None  # set with self.start
         self.done, self.total = done, total
         if done >= total and done == self.first:  # nothing left to do: a finished stage resumed
             return
@@ -88,6 +103,7 @@ class _Bar:
     def line(self, now: float) -> str:
         """The progress line at time ``now``: label, count, share, rate and ETA (or the time taken, at the end)."""
         unit = f" {self.unit}" if self.unit else ""
+        assert self.start is not None and self.first is not None and self.total is not None  # set by a call
         elapsed = now - self.start
         rate = (self.done - self.first) / elapsed if elapsed > 0 else 0.0
         share = f" ({100 * self.done / self.total:.0f}%)" if self.total else ""
@@ -129,7 +145,7 @@ def _names(text: str | None) -> list[str] | None:
     return [n for n in _items(text) if n] if text else None
 
 
-def _run(label: str, unit: str, fn, errors: tuple[type[Exception], ...], **kwargs):
+def _run(label: str, unit: str, fn: Callable[..., _T], errors: tuple[type[Exception], ...], **kwargs: Any) -> _T:
     """Call a library function with progress (:class:`_Bar`); its expected errors become clean messages."""
     bar = _Bar(label, unit)
     try:
@@ -360,9 +376,9 @@ def export(corpus: str, out: str, layout: str, speakers: str, keys: str | None) 
             raise click.BadParameter(f"{', '.join(unknown) or 'none given'}: give keys out of {', '.join(KEYS)}",
                                      param_hint="--keys")
         _check_out(corpus, out, tuple(PARQUET_FILES.values()), "a parquet export")
-        summary = _run("export", "intervals", write_parquet, (ParquetError, ReleaseError, OSError, ValueError),
-                       source=corpus, out=out, speakers=names, keys=wanted)
-        click.echo("\n".join(summary.lines()))
+        parquet_summary = _run("export", "intervals", write_parquet, (ParquetError, ReleaseError, OSError, ValueError),
+                               source=corpus, out=out, speakers=names, keys=wanted)
+        click.echo("\n".join(parquet_summary.lines()))
         return
     if keys is not None:
         raise click.UsageError("--keys goes with --layout parquet; --layout pats writes every released key")
@@ -376,7 +392,11 @@ class _TrainBar:
     """Progress of a bench run from its events: one :class:`_Bar` per stage (a trained run, a classifier, the
     permutation test); dev scores, with their metric's name and true sign, and skips as lines."""
 
-    def __init__(self):
+    stage: str | None
+    grid_runs: int | None
+    grid_at: float | None
+
+    def __init__(self) -> None:
         self.stage, self.bar = None, _Bar("")
         self.grid_runs, self.grid_at = None, None
 
@@ -406,7 +426,7 @@ class _TrainBar:
         if every <= 0 and not self.bar.tty:
             return
         turned = event["runs_done"] != self.grid_runs or self.grid_at is None
-        if not turned and (self.bar.tty or now - self.grid_at < every):
+        if not turned and (self.bar.tty or now - cast(float, self.grid_at) < every):  # not turned: grid_at is set
             return
         self.grid_runs, self.grid_at = event["runs_done"], now
         if self.bar.tty:  # the line goes below the finished run's bar, not through it
@@ -500,9 +520,10 @@ def bench(model_name: str, suite: str | None, models: str | None, corpus: str, s
         check_device(device)
     except ValueError as exc:
         raise click.BadParameter(str(exc), param_hint="--device") from None
-    common = dict(preset=preset, seeds=seed_list, steps=steps, device=device, out=out, batch_size=batch_size,
-                  eval_every=eval_every, select=select, model_settings={} if lr is None else {"lr": lr},
-                  truth=truth, permutations=permutations, protocol=protocol)
+    common: dict[str, Any] = dict(preset=preset, seeds=seed_list, steps=steps, device=device, out=out,
+                                  batch_size=batch_size, eval_every=eval_every, select=select,
+                                  model_settings={} if lr is None else {"lr": lr}, truth=truth,
+                                  permutations=permutations, protocol=protocol)
     report = None
     try:
         common["device"] = distributed.init_from_env(device)  # under torchrun: data-parallel, one device a rank
@@ -563,7 +584,7 @@ def render(run: str, out: str | None, corpus: str | None, windows: int, seed: in
         click.echo(str(path))
 
 
-def _split_table(corpus) -> str:
+def _split_table(corpus: Corpus) -> str:
     table = corpus.summary()
     if not len(table):
         return "no intervals"

@@ -23,25 +23,39 @@ order (:func:`pck`, :func:`mode_labels`, and the expressiveness metrics :func:`s
 from __future__ import annotations
 
 import operator
-from collections.abc import Callable, Mapping
-from typing import NamedTuple
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, NamedTuple, Protocol, TypeAlias, cast
 
 import numpy as np
 
 from . import skeleton as sk
+
+if TYPE_CHECKING:  # torch is imported only where a metric needs it
+    import numpy.typing as npt
+    import torch
+
+    from .models.priors import Priors
+
+    #: Poses or scores as the metrics take them: numpy arrays, nested sequences of numbers, or torch tensors.
+    PoseLike: TypeAlias = "npt.ArrayLike | torch.Tensor"
+    #: Event frames: one array (or flat sequence of numbers), or one array of frame indices per window.
+    Events: TypeAlias = "np.ndarray | torch.Tensor | Iterable[npt.ArrayLike]"
+
+    class _ProbaModel(Protocol):
+        def predict_proba(self, x: torch.Tensor) -> torch.Tensor: ...
 
 #: The 48 joints Mix-StAGE evaluates: every joint except the neck, nose and eyes.
 KEPT_JOINTS: tuple[int, ...] = tuple(j for j in range(sk.N_JOINTS) if j not in sk.MIXSTAGE_MASK)
 COMPATS = (None, "mixstage")
 
 
-def _compat(compat):
+def _compat(compat: str | None) -> bool:
     if compat not in COMPATS:
         raise ValueError(f"compat must be one of {COMPATS}, not {compat!r}")
     return compat == "mixstage"
 
 
-def _pose(x, name="pose") -> np.ndarray:
+def _pose(x: PoseLike, name: str = "pose") -> np.ndarray:
     a = np.asarray(x.detach().cpu() if hasattr(x, "detach") else x, dtype=np.float64)
     if a.shape[-1] != sk.N_FEATURES:
         raise ValueError(f"{name}: expected the (..., {sk.N_FEATURES}) PATS layout, got shape {a.shape}")
@@ -55,11 +69,11 @@ def _xy(a: np.ndarray) -> np.ndarray:
     return f
 
 
-def _joints(joints) -> np.ndarray:
+def _joints(joints: Sequence[int] | np.ndarray | None) -> np.ndarray:
     return np.asarray(KEPT_JOINTS if joints is None else joints, dtype=np.int64)
 
 
-def _call_sizes(n: int, sizes=None, batch_size=None) -> list[int]:
+def _call_sizes(n: int, sizes: npt.ArrayLike | None = None, batch_size: int | None = None) -> list[int]:
     """Rows along axis 0 of each official metrics call: ``sizes`` as given, ``batch_size`` rows at a time (the
     last call takes what is left), or one call of all ``n`` rows."""
     if sizes is not None and batch_size is not None:
@@ -81,7 +95,8 @@ def _call_sizes(n: int, sizes=None, batch_size=None) -> list[int]:
 
 # --------------------------------------------------------------------------------------------------- PCK
 
-def _pck_frame_hits(pred: np.ndarray, gt: np.ndarray, alphas, joints: np.ndarray, mixstage: bool) -> np.ndarray:
+def _pck_frame_hits(pred: np.ndarray, gt: np.ndarray, alphas: Sequence[float], joints: np.ndarray,
+                    mixstage: bool) -> np.ndarray:
     """Per alpha and frame, the hit rate over ``joints``: (len(alphas), frames)."""
     p, g = _xy(pred), _xy(gt)
     d = np.sqrt(((p[:, :, joints] - g[:, :, joints]) ** 2).sum(1))  # (frames, J)
@@ -94,12 +109,14 @@ def _pck_frame_hits(pred: np.ndarray, gt: np.ndarray, alphas, joints: np.ndarray
     return np.asarray(out)
 
 
-def _pck_hits(pred: np.ndarray, gt: np.ndarray, alphas, joints: np.ndarray, mixstage: bool) -> np.ndarray:
+def _pck_hits(pred: np.ndarray, gt: np.ndarray, alphas: Sequence[float], joints: np.ndarray,
+              mixstage: bool) -> np.ndarray:
     """Per alpha, the mean hit rate over frames and ``joints`` of one call: (len(alphas),)."""
     return _pck_frame_hits(pred, gt, alphas, joints, mixstage).mean(1)
 
 
-def pck_frames(pred, gt, alpha=(0.1, 0.2), joints=None, compat=None) -> np.ndarray:
+def pck_frames(pred: PoseLike, gt: PoseLike, alpha: float | Iterable[float] = (0.1, 0.2),
+               joints: Sequence[int] | np.ndarray | None = None, compat: str | None = None) -> np.ndarray:
     """Per-frame PCK (the mean over ``alpha`` of the frame's hit rate over ``joints``), shape ``pred.shape[:-1]``.
 
     The mean of the result is ``pck(pred, gt, ...)["pck"]`` (clean definition); per-interval sums of it feed
@@ -107,13 +124,16 @@ def pck_frames(pred, gt, alpha=(0.1, 0.2), joints=None, compat=None) -> np.ndarr
     p, g = _pose(pred, "pred"), _pose(gt, "gt")
     if p.shape != g.shape:
         raise ValueError(f"pred {p.shape} and gt {g.shape} differ")
-    alphas = (alpha,) if np.isscalar(alpha) else tuple(alpha)
+    # np.isscalar is typed as a TypeGuard, which narrows neither branch to what `alpha` is there
+    alphas = (cast(float, alpha),) if np.isscalar(alpha) else tuple(cast("Iterable[float]", alpha))
     hits = _pck_frame_hits(p.reshape(-1, sk.N_FEATURES), g.reshape(-1, sk.N_FEATURES), alphas, _joints(joints),
                            _compat(compat))
     return hits.mean(0).reshape(p.shape[:-1])
 
 
-def pck(pred, gt, alpha=(0.1, 0.2), joints=None, compat=None, batch_size=None, sizes=None) -> dict:
+def pck(pred: PoseLike, gt: PoseLike, alpha: float | Iterable[float] = (0.1, 0.2),
+        joints: Sequence[int] | np.ndarray | None = None, compat: str | None = None, batch_size: int | None = None,
+        sizes: npt.ArrayLike | None = None) -> dict[str, float]:
     """Percentage of correct keypoints, in [0, 1].
 
     For frame f and joint j, ``d = ||ŷ_fj - y_fj||_2`` in shoulder-normalised pixels, root-relative (neck at
@@ -142,7 +162,8 @@ def pck(pred, gt, alpha=(0.1, 0.2), joints=None, compat=None, batch_size=None, s
         raise ValueError(f"pred {p.shape} and gt {g.shape} differ")
     if p.ndim == 1:
         p, g = p[None], g[None]
-    alphas = (alpha,) if np.isscalar(alpha) else tuple(alpha)
+    # np.isscalar is typed as a TypeGuard, which narrows neither branch to what `alpha` is there
+    alphas = (cast(float, alpha),) if np.isscalar(alpha) else tuple(cast("Iterable[float]", alpha))
     j = _joints(joints)
     total = np.zeros(len(alphas))
     n_seen = 0.0
@@ -164,7 +185,8 @@ def pck(pred, gt, alpha=(0.1, 0.2), joints=None, compat=None, batch_size=None, s
 
 # ------------------------------------------------------------------------------------------ mode F1
 
-def mode_labels(pose, priors, compat=None, sizes=None) -> np.ndarray:
+def mode_labels(pose: PoseLike, priors: Priors, compat: str | None = None,
+                sizes: npt.ArrayLike | None = None) -> np.ndarray:
     """Per-frame mode labels: the nearest k-means centre of ``priors`` (a ``pats.models.priors.Priors``, e.g.
     from ``compute_priors(..., M=8)``, or the released caches via ``read_priors``) by squared Euclidean
     distance on the priors' features of the 48 kept joints: pose + velocity + speed (240-d) by default, pose +
@@ -205,7 +227,7 @@ def mode_labels(pose, priors, compat=None, sizes=None) -> np.ndarray:
 AVERAGES = ("weighted", "macro")
 
 
-def _label_arrays(pred_labels, gt_labels) -> tuple[np.ndarray, np.ndarray]:
+def _label_arrays(pred_labels: npt.ArrayLike, gt_labels: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     p = np.asarray(pred_labels, dtype=np.int64).ravel()
     g = np.asarray(gt_labels, dtype=np.int64).ravel()
     if p.shape != g.shape:
@@ -217,7 +239,7 @@ def _label_arrays(pred_labels, gt_labels) -> tuple[np.ndarray, np.ndarray]:
     return p, g
 
 
-def _n_classes(p: np.ndarray, g: np.ndarray, n_classes) -> int:
+def _n_classes(p: np.ndarray, g: np.ndarray, n_classes: int | None) -> int:
     k = int(max(p.max(), g.max()) + 1 if n_classes is None else n_classes)
     if max(p.max(), g.max()) >= k:
         raise ValueError(f"mode_f1: a label is >= n_classes = {k}")
@@ -241,13 +263,14 @@ def _f1(p: np.ndarray, g: np.ndarray, k: int, average: str) -> float:
     return float(f1[present].mean())
 
 
-def _average(average) -> str:
+def _average(average: str) -> str:
     if average not in AVERAGES:
         raise ValueError(f"average must be one of {AVERAGES}, not {average!r}")
     return average
 
 
-def mode_f1(pred_labels, gt_labels, n_classes=None, average: str = "weighted") -> float:
+def mode_f1(pred_labels: npt.ArrayLike, gt_labels: npt.ArrayLike, n_classes: int | None = None,
+            average: str = "weighted") -> float:
     """F1 of predicted vs GT mode labels, support-weighted (``f1_score(average="weighted")``, the paper's) or
     macro.
 
@@ -266,7 +289,7 @@ def mode_f1(pred_labels, gt_labels, n_classes=None, average: str = "weighted") -
     return _f1(p, g, _n_classes(p, g, n_classes), _average(average))
 
 
-def _frame_groups(groups, n_frames: int, frames_per_window: int, name: str) -> np.ndarray:
+def _frame_groups(groups: npt.ArrayLike, n_frames: int, frames_per_window: int, name: str) -> np.ndarray:
     """One group label per frame: ``groups`` as given (one per frame) or repeated over each window."""
     grp = np.asarray(groups).ravel()
     if grp.size == n_frames:
@@ -277,7 +300,8 @@ def _frame_groups(groups, n_frames: int, frames_per_window: int, name: str) -> n
                      f"({n_frames // max(frames_per_window, 1)}) or one per frame ({n_frames})")
 
 
-def mode_f1_by_group(pred_labels, gt_labels, groups, n_classes=None, average: str = "macro") -> float:
+def mode_f1_by_group(pred_labels: npt.ArrayLike, gt_labels: npt.ArrayLike, groups: npt.ArrayLike,
+                     n_classes: int | None = None, average: str = "macro") -> float:
     """Mode F1 within each group (e.g. speaker), averaged over groups with equal weight:
     ``F1 = (1/G) sum_g mode_f1(pred[g], gt[g], average)`` (see :func:`mode_f1` for the per-group formula;
     unitless, in [0, 1]).
@@ -302,7 +326,7 @@ def mode_f1_by_group(pred_labels, gt_labels, groups, n_classes=None, average: st
 
 # ---------------------------------------------------------------------------------- inception score
 
-def _param_dtype(model):
+def _param_dtype(model: object) -> torch.dtype | None:
     """The floating dtype of a torch module's parameters, or None (no parameters, or not a module)."""
     params = getattr(model, "parameters", None)
     if callable(params):
@@ -312,7 +336,7 @@ def _param_dtype(model):
     return None
 
 
-def classifier_probs(model, windows, batch_size: int = 256) -> np.ndarray:
+def classifier_probs(model: _ProbaModel, windows: PoseLike, batch_size: int = 256) -> np.ndarray:
     """Run a speaker classifier (``pats.models.classifier.SpeakerClassifier`` or anything with
     ``predict_proba(tensor) -> probabilities``) over windows and return p(y|x) as (N, n_speakers) float64 numpy.
 
@@ -341,7 +365,8 @@ def _is_one(p: np.ndarray, eps: float) -> float:
     return float(np.exp(kl))
 
 
-def inception_score(probs, splits: int = 10, compat=None, eps: float = 0.0) -> tuple[float, float]:
+def inception_score(probs: PoseLike, splits: int = 10, compat: str | None = None,
+                    eps: float = 0.0) -> tuple[float, float]:
     """Inception score from class probabilities p(y|x), (N, C) rows summing to 1.
 
     ``IS = exp( E_x KL(p(y|x) || p(y)) ) = exp( sum_c [ E_x p_c log p_c - pbar_c log pbar_c ] )`` with
@@ -365,7 +390,7 @@ def inception_score(probs, splits: int = 10, compat=None, eps: float = 0.0) -> t
 
 # ---------------------------------------------------------------------------- FID, L1, diversity
 
-def _frames(x, joints) -> np.ndarray:
+def _frames(x: PoseLike, joints: tuple[int, ...] | list[int] | None) -> np.ndarray:
     a = np.asarray(x.detach().cpu() if hasattr(x, "detach") else x, dtype=np.float64)
     if joints is None:
         return a.reshape(-1, a.shape[-1]) if a.ndim > 1 else a.reshape(-1, 1)
@@ -374,7 +399,7 @@ def _frames(x, joints) -> np.ndarray:
     return a.reshape(-1, sk.N_FEATURES)[:, sk.feature_columns(joints)]
 
 
-def fid(pred, gt, joints=KEPT_JOINTS) -> float:
+def fid(pred: PoseLike, gt: PoseLike, joints: tuple[int, ...] | list[int] | None = KEPT_JOINTS) -> float:
     """Fréchet distance between Gaussian fits of per-frame pose vectors (no feature network, as in Mix-StAGE):
     ``||mu_p - mu_g||^2 + Tr(S_p + S_g - 2 (S_p S_g)^(1/2))`` with unbiased covariances.
 
@@ -395,13 +420,14 @@ def fid(pred, gt, joints=KEPT_JOINTS) -> float:
     return float(((mp - mg) ** 2).sum() + np.trace(sp + sg - 2 * np.real(root)))
 
 
-def l1(pred, gt, joints=KEPT_JOINTS) -> float:
+def l1(pred: PoseLike, gt: PoseLike, joints: tuple[int, ...] | list[int] | None = KEPT_JOINTS) -> float:
     """Mean absolute error ``mean |ŷ - y|`` over frames, ``joints`` and both coordinates, in input units
     (the official code: z-space, 48 kept joints). pred, gt: (..., 104) of the same shape."""
     return float(np.abs(_frames(pred, joints) - _frames(gt, joints)).mean())
 
 
-def velocity_l1(pred, gt, joints=KEPT_JOINTS) -> float:
+def velocity_l1(pred: npt.ArrayLike, gt: npt.ArrayLike,
+                joints: tuple[int, ...] | list[int] | None = KEPT_JOINTS) -> float:
     """Mean absolute error of frame differences, ``mean |(ŷ_t+1 - ŷ_t) - (y_t+1 - y_t)|``, taken within each
     window along the time axis (-2) of (..., T, 104) arrays; input units per frame."""
     p, g = np.asarray(pred, dtype=np.float64), np.asarray(gt, dtype=np.float64)
@@ -410,7 +436,8 @@ def velocity_l1(pred, gt, joints=KEPT_JOINTS) -> float:
     return l1(np.diff(p, axis=-2), np.diff(g, axis=-2), joints)
 
 
-def diversity(pose, mean_pose=None, joints=KEPT_JOINTS) -> float:
+def diversity(pose: PoseLike, mean_pose: npt.ArrayLike | None = None,
+              joints: tuple[int, ...] | list[int] | None = KEPT_JOINTS) -> float:
     """Mean L1 distance from the training-mean pose, ``mean |ŷ - ybar|`` over frames, ``joints`` and both
     coordinates, in shoulder-normalised pixels when given ``pose/normalize`` (as in the official code).
 
@@ -424,7 +451,8 @@ def diversity(pose, mean_pose=None, joints=KEPT_JOINTS) -> float:
     return float(np.abs(f - m).mean())
 
 
-def diversity_within(pose, groups, joints=KEPT_JOINTS) -> float:
+def diversity_within(pose: PoseLike, groups: npt.ArrayLike,
+                     joints: tuple[int, ...] | list[int] | None = KEPT_JOINTS) -> float:
     """Diversity of each group about its own mean frame, averaged over groups with equal weight:
     ``(1/G) sum_g mean_{f in g, c} |y_fc - ybar_gc|``, ``ybar_g`` the mean frame of group g, the inner mean
     over the group's frames and the columns of ``joints`` (x and y; default the 48 kept joints), in
@@ -465,7 +493,7 @@ def _window_xy(a: np.ndarray, joints: np.ndarray) -> np.ndarray:
     return _xy(a).reshape(-1, t, 2, sk.N_JOINTS)[..., joints]
 
 
-def _mean_dist(xy: np.ndarray, ref) -> np.ndarray:
+def _mean_dist(xy: np.ndarray, ref: float | np.ndarray) -> np.ndarray:
     """Per frame, the mean over joints of the Euclidean distance to ``ref``: (..., 2, J) -> (...)."""
     return np.sqrt(((xy - ref) ** 2).sum(-2)).mean(-1)
 
@@ -474,7 +502,9 @@ def _rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(x ** 2))) if x.size else float("nan")
 
 
-def _expressive(pred, gt, mean_pose, orders, joints, compat, sizes) -> dict[int, tuple[float, float]]:
+def _expressive(pred: PoseLike, gt: PoseLike, mean_pose: PoseLike | None, orders: Iterable[int],
+                joints: Sequence[int] | np.ndarray | None, compat: str | None,
+                sizes: npt.ArrayLike | None) -> dict[int, tuple[float, float]]:
     """Per difference order (0: positions about ``mean_pose``; 1, 2: velocities, accelerations about 0), the
     pair (RMS of d(pred) - d(gt), RMS of d(gt)), clean or as the official meters average them over calls."""
     mixstage = _compat(compat)
@@ -517,8 +547,8 @@ def _expressive(pred, gt, mean_pose, orders, joints, compat, sizes) -> dict[int,
         # The official meters weigh each call by its frames (minus the differences lost); a call too short
         # for a difference adds nan * 0 = nan, which stays nan, as there.
         with np.errstate(invalid="ignore"):
-            out[order] = tuple(float(np.dot(w, v) / w.sum()) if w.sum() else float("nan")
-                               for v in (np.asarray(vals), np.asarray(norms)))
+            out[order] = cast("tuple[float, float]", tuple(float(np.dot(w, v) / w.sum()) if w.sum() else float("nan")
+                                                           for v in (np.asarray(vals), np.asarray(norms))))
     return out
 
 
@@ -528,7 +558,9 @@ def _spatial_ratio(s: float, n: float, mixstage: bool) -> float:
     return 1000.0 if mixstage else float("nan")
 
 
-def expressiveness(pred, gt, mean_pose, joints=None, compat=None, sizes=None) -> dict:
+def expressiveness(pred: PoseLike, gt: PoseLike, mean_pose: PoseLike | None,
+                   joints: Sequence[int] | np.ndarray | None = None, compat: str | None = None,
+                   sizes: npt.ArrayLike | None = None) -> dict[str, float]:
     """Mix-StAGE's ``Expressiveness`` metrics at once: ``{"spatialNorm", "spatial", "spatial_gt", "energy",
     "power"}``, as defined in :func:`spatial`, :func:`spatial_norm`, :func:`energy` and :func:`power`
     (``spatial_gt`` is spatialNorm's denominator)."""
@@ -539,7 +571,8 @@ def expressiveness(pred, gt, mean_pose, joints=None, compat=None, sizes=None) ->
             "energy": parts[1][0], "power": parts[2][0]}
 
 
-def spatial(pred, gt, mean_pose, joints=None, compat=None, sizes=None) -> float:
+def spatial(pred: PoseLike, gt: PoseLike, mean_pose: PoseLike | None, joints: Sequence[int] | np.ndarray | None = None,
+            compat: str | None = None, sizes: npt.ArrayLike | None = None) -> float:
     """How far the output strays from the mean pose, compared with how far the GT does, in px.
 
     Per frame f, ``d_f(x) = mean_{j in joints} ||x_fj - m_j||_2``, with ``m`` the training-mean pose
@@ -557,7 +590,9 @@ def spatial(pred, gt, mean_pose, joints=None, compat=None, sizes=None) -> float:
     return _expressive(pred, gt, mean_pose, (0,), joints, compat, sizes)[0][0]
 
 
-def spatial_norm(pred, gt, mean_pose, joints=None, compat=None, sizes=None) -> float:
+def spatial_norm(pred: PoseLike, gt: PoseLike, mean_pose: PoseLike | None,
+                 joints: Sequence[int] | np.ndarray | None = None, compat: str | None = None,
+                 sizes: npt.ArrayLike | None = None) -> float:
     """``spatialNorm``, the official model-selection key (lowest dev value kept): :func:`spatial` divided by
     ``spatial_gt``, the RMS of ``d_f(gt)`` (the GT's own distance from the mean pose), unitless.
 
@@ -579,7 +614,8 @@ def spatial_norm(pred, gt, mean_pose, joints=None, compat=None, sizes=None) -> f
 spatialNorm = spatial_norm
 
 
-def energy(pred, gt, joints=None, compat=None, sizes=None) -> float:
+def energy(pred: PoseLike, gt: PoseLike, joints: Sequence[int] | np.ndarray | None = None, compat: str | None = None,
+           sizes: npt.ArrayLike | None = None) -> float:
     """:func:`spatial` on velocities about zero velocity, px/frame: with ``v_t = x_t - x_{t-1}`` and
     ``e_t(x) = mean_{j in joints} ||v_tj||_2`` (the mean joint speed of frame t),
     ``energy = sqrt(mean_t (e_t(pred) - e_t(gt))^2)``. 0 when pred = gt or both are held still; a held
@@ -593,19 +629,21 @@ def energy(pred, gt, joints=None, compat=None, sizes=None) -> float:
     return _expressive(pred, gt, None, (1,), joints, compat, sizes)[1][0]
 
 
-def power(pred, gt, joints=None, compat=None, sizes=None) -> float:
+def power(pred: PoseLike, gt: PoseLike, joints: Sequence[int] | np.ndarray | None = None, compat: str | None = None,
+          sizes: npt.ArrayLike | None = None) -> float:
     """:func:`energy` on accelerations ``a_t = v_t - v_{t-1}`` (second differences, px/frame^2): the RMS of
     the difference of the mean joint acceleration magnitudes; per call with weight ``F_k - 2`` under
     ``compat="mixstage"`` (nan if a call has fewer than 3 frames)."""
     return _expressive(pred, gt, None, (2,), joints, compat, sizes)[2][0]
 
 
-def _w1_values(x, order: int, joints: np.ndarray, name: str) -> np.ndarray:
+def _w1_values(x: PoseLike, order: int, joints: np.ndarray, name: str) -> np.ndarray:
     """Per frame of every window, the mean over joints of the speed (order 1) or acceleration magnitude."""
     return _mean_dist(np.diff(_window_xy(_pose(x, name), joints), order, axis=1), 0.0).ravel()
 
 
-def w1(pred, gt, kind: str = "velocity", joints=None, compat=None) -> float:
+def w1(pred: PoseLike, gt: PoseLike, kind: str = "velocity", joints: Sequence[int] | np.ndarray | None = None,
+       compat: str | None = None) -> float:
     """Wasserstein-1 distance between the distributions of the per-frame mean joint speed (``kind=
     "velocity"``, px/frame) or mean joint acceleration magnitude (``"acceleration"``, px/frame^2) of the
     output and of the GT.
@@ -644,12 +682,14 @@ def w1(pred, gt, kind: str = "velocity", joints=None, compat=None) -> float:
     return float(wasserstein_distance(edges[:-1], edges[:-1], hp, hg))
 
 
-def w1_velocity(pred, gt, joints=None, compat=None) -> float:
+def w1_velocity(pred: PoseLike, gt: PoseLike, joints: Sequence[int] | np.ndarray | None = None,
+                compat: str | None = None) -> float:
     """:func:`w1` of the per-frame mean joint speeds (official key ``W1_vel``), px/frame."""
     return w1(pred, gt, "velocity", joints, compat)
 
 
-def w1_acceleration(pred, gt, joints=None, compat=None) -> float:
+def w1_acceleration(pred: PoseLike, gt: PoseLike, joints: Sequence[int] | np.ndarray | None = None,
+                    compat: str | None = None) -> float:
     """:func:`w1` of the per-frame mean joint acceleration magnitudes (key ``W1_acc``), px/frame^2."""
     return w1(pred, gt, "acceleration", joints, compat)
 
@@ -672,7 +712,7 @@ BC_OVER = ("motion", "audio")
 _REF_FPS = 15.0
 
 
-def motion_features(pose, kind: str = "velocity") -> np.ndarray:
+def motion_features(pose: PoseLike, kind: str = "velocity") -> np.ndarray:
     """Motion-only view of windows (..., T, D), any D (104 PATS columns, 96 kept columns, z-space or
     pixels), in input units: what the style-transfer classifier sees when style must be recognised from motion
     alone, with the posture a speaker holds (which identifies the speaker without any gesture) taken away.
@@ -694,7 +734,7 @@ def motion_features(pose, kind: str = "velocity") -> np.ndarray:
     return out
 
 
-def _speed(pose, joints) -> np.ndarray:
+def _speed(pose: PoseLike, joints: Sequence[int] | np.ndarray) -> np.ndarray:
     """(N, T) speed of (N, T, 104) windows: per frame the largest over ``joints`` of the root-relative
     central-difference velocity norm, px/frame."""
     a = _pose(pose)
@@ -709,7 +749,8 @@ def _speed(pose, joints) -> np.ndarray:
     return np.sqrt((vel ** 2).sum(2)).max(-1)
 
 
-def velocity_peaks(pose, joints=WRISTS, fps: float = 15.0, min_prominence=None) -> list[np.ndarray]:
+def velocity_peaks(pose: PoseLike, joints: Sequence[int] | np.ndarray = WRISTS, fps: float = 15.0,
+                   min_prominence: float | None = None) -> list[np.ndarray]:
     """Stroke times: per window, the frame indices of the peaks of the wrist speed.
 
     The speed of frame t is ``s_t = max_{j in joints} ||(y_{t+1,j} - y_{t-1,j}) / 2||_2`` (``np.gradient``
@@ -731,7 +772,7 @@ def velocity_peaks(pose, joints=WRISTS, fps: float = 15.0, min_prominence=None) 
     return [find_peaks(s, prominence=prom, distance=dist)[0].astype(np.int64) for s in speed]
 
 
-def _events(x, name: str) -> list[np.ndarray]:
+def _events(x: Events, name: str) -> list[np.ndarray]:
     """A per-window list of event-frame arrays; one array (or a flat list of numbers) is one window."""
     if hasattr(x, "detach"):
         x = x.detach().cpu().numpy()
@@ -746,7 +787,7 @@ def _events(x, name: str) -> list[np.ndarray]:
     return out
 
 
-def _paired_events(a, b, na: str, nb: str) -> tuple[list[np.ndarray], list[np.ndarray]]:
+def _paired_events(a: Events, b: Events, na: str, nb: str) -> tuple[list[np.ndarray], list[np.ndarray]]:
     ea, eb = _events(a, na), _events(b, nb)
     if len(ea) != len(eb):
         raise ValueError(f"{na} has {len(ea)} windows and {nb} {len(eb)}")
@@ -768,7 +809,7 @@ def _greedy_matches(p: np.ndarray, t: np.ndarray, tol: int) -> int:
     return n
 
 
-def timing_f1(pred_frames, true_frames, tol: int = 2) -> dict:
+def timing_f1(pred_frames: Events, true_frames: Events, tol: int = 2) -> dict[str, float]:
     """Precision, recall and F1 of predicted event frames (e.g. :func:`velocity_peaks` of a model's output)
     against true ones (the same of the GT), with a tolerance of ``tol`` frames (2 = 0.13 s at 15 fps).
 
@@ -799,7 +840,8 @@ def _onsets_one(s: np.ndarray, threshold: float, dist: int) -> np.ndarray:
     return find_peaks(flux, height=max(height, np.finfo(float).tiny), distance=dist)[0].astype(np.int64)
 
 
-def audio_onsets(log_mel, fps: float = 15.0, threshold: float = ONSET_THRESHOLD, min_distance=None):
+def audio_onsets(log_mel: npt.ArrayLike, fps: float = 15.0, threshold: float = ONSET_THRESHOLD,
+                 min_distance: int | None = None) -> np.ndarray | list[np.ndarray]:
     """Acoustic onset frames of a log-mel spectrogram sampled at the pose frame rate (e.g.
     ``audio/log_mel_400`` resampled to 15 fps, as the models see it).
 
@@ -827,7 +869,7 @@ def audio_onsets(log_mel, fps: float = 15.0, threshold: float = ONSET_THRESHOLD,
     raise ValueError(f"audio_onsets: expected (T, n_mels) or (N, T, n_mels), got shape {a.shape}")
 
 
-def beat_consistency(motion_beats, audio_beats, fps: float = 15.0, sigma: float = 0.1,
+def beat_consistency(motion_beats: Events, audio_beats: Events, fps: float = 15.0, sigma: float = 0.1,
                      over: str = "motion") -> float:
     """Beat consistency (BC) of motion beats with audio beats, unitless in [0, 1]:
 
@@ -881,7 +923,7 @@ class Bootstrap(NamedTuple):
     ci: tuple[float, float]
 
 
-def paired_bootstrap(a_scores, b_scores, n: int = 10000, seed: int = 0, ci: float = 0.95,
+def paired_bootstrap(a_scores: npt.ArrayLike, b_scores: npt.ArrayLike, n: int = 10000, seed: int = 0, ci: float = 0.95,
                      statistic: Callable = np.mean) -> Bootstrap:
     """Paired percentile bootstrap of ``statistic(a) - statistic(b)`` over the same test intervals.
 
@@ -916,13 +958,14 @@ def paired_bootstrap(a_scores, b_scores, n: int = 10000, seed: int = 0, ci: floa
     return Bootstrap(diff, float(p), (float(lo), float(hi)))
 
 
-def mean_std(values, ddof: int = 1):
+def mean_std(values: Iterable[float] | Iterable[Mapping[str, Any]] | Mapping[Any, Any],
+             ddof: int = 1) -> tuple[float, float] | dict[str, Any]:
     """Mean and sample standard deviation (``ddof=1``) over training seeds: ``(mean, std)``.
 
     values: a sequence of numbers, or of dicts of metrics (one per seed), giving ``{key: (mean, std)}`` for
     the keys all dicts share. std is nan with fewer than ``ddof + 1`` values.
     """
-    vals = list(values.values()) if isinstance(values, Mapping) else list(values)
+    vals: list[Any] = list(values.values()) if isinstance(values, Mapping) else list(values)
     if not vals:
         raise ValueError("mean_std: no values")
     if isinstance(vals[0], Mapping):

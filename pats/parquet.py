@@ -17,7 +17,8 @@ import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Callable, Iterable
+from types import ModuleType
+from typing import TYPE_CHECKING, Any, Callable, Iterable
 
 import numpy as np
 
@@ -44,7 +45,7 @@ class ParquetError(ValueError):
     """An export to Parquet that cannot be made: pyarrow missing, a bad key, speaker or split."""
 
 
-def require_pyarrow():
+def require_pyarrow() -> tuple[ModuleType, ModuleType]:
     """The pyarrow and pyarrow.parquet modules, or ParquetError with the install line."""
     try:
         import pyarrow
@@ -99,24 +100,24 @@ def export_keys(m: pd.DataFrame, keys: Iterable[str] | None = None) -> list[str]
     return keys
 
 
-def _arrow_type(pa, source, key: str):
+def _arrow_type(pa: ModuleType, source: Corpus | Release, key: str) -> Any:
     """list<dtype> for a 1-D key, list<fixed_size_list<dtype, F>> for a 2-D one."""
     shape = shards.KEYS[key][1]
     item = pa.string() if key == "text/words/word" else pa.from_numpy_dtype(np.dtype(source.dtype(key)))
     return pa.list_(pa.list_(item, shape[0]) if shape else item)
 
 
-def _manifest_type(pa, column: str):
+def _manifest_type(pa: ModuleType, column: str) -> Any:
     return pa.string() if column in _TEXT else pa.float64() if column in _FLOAT else pa.int64()
 
 
-def _schema(pa, source, columns: list[str], keys: list[str], meta: dict):
+def _schema(pa: ModuleType, source: Corpus | Release, columns: list[str], keys: list[str], meta: dict) -> Any:
     fields = [pa.field(c, _manifest_type(pa, c)) for c in columns]
     fields += [pa.field(k, _arrow_type(pa, source, k)) for k in keys]
     return pa.schema(fields, metadata={"pats": json.dumps(meta, sort_keys=True)})
 
 
-def _array_column(pa, typ, arrays: list[np.ndarray | None]):
+def _array_column(pa: ModuleType, typ: Any, arrays: list[np.ndarray | None]) -> Any:
     """One list column from per-row arrays (None: a null cell), without a Python object per value."""
     item = typ.value_type
     lengths = np.array([0 if a is None else len(a) for a in arrays], dtype=np.int64)
@@ -136,7 +137,7 @@ def _array_column(pa, typ, arrays: list[np.ndarray | None]):
     return pa.ListArray.from_arrays(pa.array(offsets, type=pa.int32()), values, mask=mask)
 
 
-def _manifest_column(pa, typ, values: pd.Series):
+def _manifest_column(pa: ModuleType, typ: Any, values: pd.Series) -> Any:
     import pandas as pd
 
     if pa.types.is_string(typ):

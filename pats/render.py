@@ -25,7 +25,7 @@ import subprocess
 import tempfile
 from functools import lru_cache
 from pathlib import Path
-from typing import TYPE_CHECKING, Iterator, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Iterator, Mapping, Sequence, cast
 
 import cv2
 import numpy as np
@@ -72,12 +72,13 @@ def part_of(j: int) -> str:
 
 def palette(n: int) -> list[tuple[int, int, int]]:
     """`n` distinct, deterministic BGR colours (hues spread by the golden ratio)."""
-    out = []
+    out: list[tuple[int, int, int]] = []
     for i in range(n):
         h = int((i * 0.618033988749895 % 1.0) * 180)
         s, v = (230, 210) if i % 2 == 0 else (200, 170)
-        bgr = cv2.cvtColor(np.uint8([[[h, s, v]]]), cv2.COLOR_HSV2BGR)[0, 0]
-        out.append(tuple(int(c) for c in bgr))
+        # numpy's stub types np.uint8() for scalars only; at run time it takes a nested list and makes an array
+        bgr = cv2.cvtColor(np.uint8([[[h, s, v]]]), cv2.COLOR_HSV2BGR)[0, 0]  # type: ignore[arg-type]
+        out.append(cast("tuple[int, int, int]", tuple(int(c) for c in bgr)))
     return out
 
 
@@ -153,7 +154,7 @@ def skeleton_frame(pose_xy: np.ndarray, size: tuple[int, int] = (360, 320),
     if isinstance(color, Mapping):
         colors.update(color)
     elif color is not None:
-        colors = {k: tuple(color) for k in colors}
+        colors = {k: cast("tuple[int, int, int]", tuple(color)) for k in colors}
     conf = None if confidence is None else np.asarray(confidence, dtype=np.float64).reshape(-1)[: sk.N_JOINTS]
     base = thickness or max(1, round(min(h, w) / 110))
     bg = np.asarray(background, dtype=np.float64)
@@ -318,7 +319,8 @@ def video_frames(panels: Mapping[str, np.ndarray], size: tuple[int, int] = (360,
         for i in range(len(names)):
             x0 = i * (w + sep)
             view = frame[title_height: title_height + h, x0: x0 + w]
-            skeleton_frame(fitted[i, t], size=(h, w), confidence=None if confs[i] is None else confs[i][t],
+            conf_i = confs[i]
+            skeleton_frame(fitted[i, t], size=(h, w), confidence=None if conf_i is None else conf_i[t],
                            image=view)
         _text(frame, f"{t + 1}/{t_len}", (width - 6, title_height + h - 6), scale=0.4, color=(150, 150, 150),
               anchor="right")
@@ -415,6 +417,7 @@ def render_video(out_path: str | os.PathLike, panels: Mapping[str, np.ndarray], 
         with open(errors, "wb") as err:
             # stderr to a file, not a pipe: a pipe nobody reads while frames are written could fill and block
             proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=err)
+            assert proc.stdin is not None  # stdin=subprocess.PIPE
             try:
                 try:
                     for frame in itertools.chain([first], frames):
@@ -487,7 +490,7 @@ def heatmap_grid(out_png: str | os.PathLike, matrix: np.ndarray, row_labels: Seq
         _text(img, title, (width // 2, 28), scale=0.7, thickness=2, anchor="center")
     _text(img, col_axis, (left + cols * cell // 2, title_h + 14), scale=0.5, anchor="center")
     # the row axis label, vertical along the left edge
-    ax = np.full((20, max(1, _text_size(row_axis, 0.5)[0] + 4), 3), BACKGROUND, dtype=np.uint8)
+    ax: np.ndarray = np.full((20, max(1, _text_size(row_axis, 0.5)[0] + 4), 3), BACKGROUND, dtype=np.uint8)
     _text(ax, row_axis, (2, 15), scale=0.5)
     ax = cv2.rotate(ax, cv2.ROTATE_90_COUNTERCLOCKWISE)
     y0 = max(0, top + rows * cell // 2 - ax.shape[0] // 2)
@@ -509,7 +512,7 @@ def heatmap_grid(out_png: str | os.PathLike, matrix: np.ndarray, row_labels: Seq
     for c in range(cols):
         cx = left + c * cell + cell // 2
         if vertical:
-            lab = np.full((20, _text_size(col_labels[c], 0.45)[0] + 4, 3), BACKGROUND, dtype=np.uint8)
+            lab: np.ndarray = np.full((20, _text_size(col_labels[c], 0.45)[0] + 4, 3), BACKGROUND, dtype=np.uint8)
             _text(lab, col_labels[c], (2, 15), scale=0.45)
             lab = cv2.rotate(lab, cv2.ROTATE_90_COUNTERCLOCKWISE)
             ys = top - 6 - lab.shape[0]
@@ -574,7 +577,7 @@ def _legend(img: np.ndarray, items: Sequence[tuple[str, tuple[int, int, int]]], 
         _text(img, name, (x + 32, cy + 5), scale=0.45)
 
 
-def tsne_plot(out_png: str | os.PathLike, features: np.ndarray, labels: Sequence, seed: int = 0,
+def tsne_plot(out_png: str | os.PathLike, features: np.ndarray, labels: Sequence | np.ndarray, seed: int = 0,
               title: str = "t-SNE of the gesture space", size: tuple[int, int] = (600, 760),
               max_iter: int = 1000) -> Path:
     """Fig. 2-style PNG: the t-SNE of `features` (N, D), one colour per label, legend on the right."""
@@ -646,7 +649,7 @@ def loss_curves(out_png: str | os.PathLike, curves: Mapping[str, Sequence[tuple[
     xlo, xhi = float(xt[0]), float(xt[-1]) if xt[-1] > xt[0] else float(xt[0]) + 1
     ylo, yhi = float(yt[0]), float(yt[-1]) if yt[-1] > yt[0] else float(yt[0]) + 1
 
-    def px(x, y):
+    def px(x: float | np.ndarray, y: float | np.ndarray) -> tuple[Any, Any]:  # numpy floats for numbers
         return (x0 + (np.asarray(x) - xlo) / (xhi - xlo) * (x1 - x0),
                 y1 - (np.asarray(y) - ylo) / (yhi - ylo) * (y1 - y0))
 

@@ -7,6 +7,8 @@ global id is the base speaker's.
 """
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 #: The 25 PATS speakers; position = global speaker id.
 PATS_SPEAKERS: tuple[str, ...] = (
     "oliver", "jon", "conan", "rock", "chemistry", "ellen", "almaram", "angelica", "seth", "shelly",
@@ -28,6 +30,6 @@ def speaker_id(name: str) -> int:
     return _IDS.get(split_name(name)[0], -1)
 
 
-def pats_order(names) -> list[str]:
+def pats_order(names: Iterable[str]) -> list[str]:
     """Names sorted as PATS orders its speakers: the 25 PATS names in their order first, the others by name."""
     return sorted(set(names), key=lambda n: (speaker_id(n) < 0, speaker_id(n), n))

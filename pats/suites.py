@@ -7,6 +7,7 @@ source. The paper's "Mean" rows are our ``pooled`` rows (all test frames).
 """
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 
@@ -81,7 +82,7 @@ def _available(name: str, speakers: set[str]) -> bool:
     return name in speakers or ("|" in name and name.split("|", 1)[0] in speakers)
 
 
-def plan(suite: str, speakers) -> tuple[list[Entry], list[str]]:
+def plan(suite: str, speakers: Iterable[str]) -> tuple[list[Entry], list[str]]:
     """The entries of ``suite`` whose speakers the corpus has, and one message per entry it cannot run."""
     if suite not in SUITES:
         raise ValueError(f"unknown suite {suite!r}; suites: {', '.join(SUITES)}")

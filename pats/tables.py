@@ -13,9 +13,17 @@ strongest trivial control, over its own shuffled-audio control and against the o
 """
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable, Sequence
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 
 from . import metrics as pm
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
+
+    from .suites import Entry
 
 BOOTSTRAP_N = 2000
 ALPHA = 0.1
@@ -36,7 +44,7 @@ TRANSFER_COLUMNS = ("transfer_acc", "is", "transfer_acc_motion", "is_motion")
 EXPRESSIVE_COLUMNS = ("spatialNorm", "spatial", "energy", "power", "w1_velocity", "w1_acceleration")
 
 
-def fmt(ms) -> str:
+def fmt(ms: Sequence[float | None] | None) -> str:
     """``mean ± std`` with two decimals, or just the mean when std is undefined (one seed)."""
     if ms is None:
         return "—"
@@ -74,7 +82,7 @@ def audio_test(shuffled_run: dict | None, speaker: str | None = None) -> dict | 
     if not perms:
         return None
 
-    def pick(x):
+    def pick(x: dict) -> Any:
         return x["pooled"] if speaker is None else x["per_speaker"].get(speaker)
     own = [pick(p["own"]) for p in perms]
     null = [pick(p["null"]) for p in perms]
@@ -196,6 +204,7 @@ def run_table(summary: dict, speakers: list[str], label: str, runs: dict | None 
             lines.append(f"| {name} | " + " | ".join(fmt(t.get(m)) for m in tcols) + " |")
     refs = [r for r in ("mean_pose", "pooled_mean_pose") if (runs or {}).get(r)]
     if refs:
+        assert runs is not None  # refs are entries of runs
         lines += ["", "Pooled PCK of each model minus a reference's (paired bootstrap over training seeds and test "
                   f"intervals, {BOOTSTRAP_N} resamples):"]
         for name in (n for n in models_of(runs) if runs[n]):
@@ -229,8 +238,9 @@ def _pooled(x: np.ndarray) -> float:
     return float(x[:, 0].sum() / x[:, 1].sum())
 
 
-def seed_interval_bootstrap(a, b, n: int = BOOTSTRAP_N, seed: int = 0, ci: float = 0.95,
-                            paired_seeds: bool = True, statistic=_pooled) -> pm.Bootstrap:
+def seed_interval_bootstrap(a: npt.ArrayLike, b: npt.ArrayLike, n: int = BOOTSTRAP_N, seed: int = 0, ci: float = 0.95,
+                            paired_seeds: bool = True,
+                            statistic: Callable[[np.ndarray], float] = _pooled) -> pm.Bootstrap:
     """Paired bootstrap over training seeds and test intervals of ``statistic(A) - statistic(B)``.
 
     a, b: (S_a, n, ...) and (S_b, n, ...) per-seed, per-interval scores (default: rows [pck_sum, frames] and
@@ -277,7 +287,7 @@ def compare(run_a: dict, run_b: dict, speaker: str | None = None) -> pm.Bootstra
     return seed_interval_bootstrap(a, b, n=BOOTSTRAP_N, seed=0, paired_seeds=la == lb)
 
 
-def _paper(value) -> str:
+def _paper(value: float | None) -> str:
     return "" if value is None else f" [{value:.2f}]"
 
 
@@ -296,7 +306,7 @@ def _row_marks(runs: dict, models: list[str], speaker: str | None,
     present = [m for m in models if runs.get(m)]
     score = {m: _pooled(interval_scores(runs[m], speaker)[1]) for m in present}
     trivial = strongest_trivial(runs, speaker)
-    best = max(present, key=score.get) if present else None
+    best = max(present, key=score.__getitem__) if present else None
     others = [m for m in present if m != best]
     best_sig = bool(others) and all(_significantly_above(runs[best], runs[o], speaker) for o in others)
     marks = {}
@@ -307,12 +317,12 @@ def _row_marks(runs: dict, models: list[str], speaker: str | None,
     return marks
 
 
-def _cell(value, bold: bool = False, dagger: bool = False, audio: bool = False) -> str:
+def _cell(value: Sequence[float | None] | None, bold: bool = False, dagger: bool = False, audio: bool = False) -> str:
     text = fmt(value)
     return (f"**{text}**" if bold and text != "—" else text) + ("†" if dagger else "") + ("‡" if audio else "")
 
 
-def _set_runs(got: dict, controls=CONTROLS) -> tuple[dict, dict, dict]:
+def _set_runs(got: dict, controls: Iterable[str] = CONTROLS) -> tuple[dict, dict, dict]:
     """The runs, summaries and per-model shuffled-audio runs of one speaker set, ``got[model]`` being a run's
     results.json; the controls that do not depend on the model (the trivial ones, the oracle, the transfer
     controls) are the same in every run of a set (same split, same seeds): they are taken from the first."""
@@ -331,7 +341,7 @@ def _set_runs(got: dict, controls=CONTROLS) -> tuple[dict, dict, dict]:
 MOTION_COLUMNS = ("f1_macro", "diversity_within", "fid", "beat_consistency", "timing_f1")
 
 
-def table1(results: dict, entries, models: list[str], references=REFERENCES) -> str:
+def table1(results: dict, entries: Iterable[Entry], models: list[str], references: Iterable[str] = REFERENCES) -> str:
     """The paper's Table 1: rows (speaker set, pooled or speaker), PCK and F1 per model and control, our mean ±
     std over seeds with the paper's number in brackets; then, pooled per speaker set, the metrics a static or
     mistimed output cannot pass and each model's shuffled-audio control. ``results[entry.key][model]`` is a
@@ -390,7 +400,7 @@ def table1(results: dict, entries, models: list[str], references=REFERENCES) -> 
     return text
 
 
-def table2(results: dict, entries, models: list[str]) -> str:
+def table2(results: dict, entries: Sequence[Entry], models: list[str]) -> str:
     """The paper's Table 2: the inception score of style transfer per model and speaker set beside the transfer
     controls (the target's mean pose held still, a random target window), the fraction of outputs the
     classifier assigns to the target style (chance is 1 / #speakers), and both again from the classifier that
@@ -401,7 +411,7 @@ def table2(results: dict, entries, models: list[str]) -> str:
     rows = [m for m in models] + list(TRANSFER_CONTROLS)
     blocks = {k: [head, sep] for k in ("is", "transfer_acc", "is_motion", "transfer_acc_motion")}
     for m in rows:
-        cells = {k: [] for k in blocks}
+        cells: dict[str, list[str]] = {k: [] for k in blocks}
         for e in entries:
             got = results.get(e.key, {})
             src = got.get(m) if m in models else next(iter(got.values()), None)

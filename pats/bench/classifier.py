@@ -2,8 +2,11 @@
 from __future__ import annotations
 
 import json
+import os
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -12,9 +15,14 @@ from .. import metrics as pm
 from .core import AUDIO, MOTION_VIEW, POSE, _stack, sha256_file, transfer_pairs
 from .training import _generate, _seed_step
 
+if TYPE_CHECKING:
+    import numpy.typing as npt
+
+    from .core import Model, Progress, _Data
+
 # -------------------------------------------------------------------------------------- classifier
 
-def _view(features):
+def _view(features: str | None) -> Callable[[Any], Any]:
     """The classifier's input view of z-space windows: themselves, or ``pm.motion_features`` of them."""
     if features is None:
         return lambda x: x
@@ -23,7 +31,9 @@ def _view(features):
     return lambda x: torch.from_numpy(pm.motion_features(x, features).astype(np.float32))
 
 
-def train_classifier(data, cdir, preset, steps, seed=0, device="cpu", features=None, progress=None, **settings):
+def train_classifier(data: _Data, cdir: str | os.PathLike, preset: str, steps: int, seed: int = 0,
+                     device: str | torch.device | None = "cpu", features: str | None = None,
+                     progress: Progress | None = None, **settings: Any) -> tuple[Model, dict]:
     """Train (once per folder ``cdir``) the speaker classifier for the inception score; returns (model, info).
     ``features="velocity"`` trains the motion classifier on ``pm.motion_features(window, "velocity")`` of the
     same batches instead, cached beside it (``classifier_velocity.pt``, ``info_velocity.json``). ``progress``
@@ -41,8 +51,8 @@ def train_classifier(data, cdir, preset, steps, seed=0, device="cpu", features=N
                 and info.get("protocol", "paper") == data.protocol):  # the protocols' train windows differ
             return checkpoint.load(path, device=device), info
     t0 = time.perf_counter()
-    model = build("classifier", preset=preset, n_speakers=len(data.speakers), seed=seed, device=device,
-                  **settings)
+    model: Model = build("classifier", preset=preset, n_speakers=len(data.speakers), seed=seed, device=device,
+                         **settings)
     sampler = BalancedBatchSampler(data.train, data.batch_size, seed=seed)
     step = 0
     while step < steps:
@@ -71,7 +81,8 @@ def train_classifier(data, cdir, preset, steps, seed=0, device="cpu", features=N
     return model, info
 
 
-def _transfer_scores(make, clf, data, clf_motion=None):
+def _transfer_scores(make: Callable[[np.ndarray, int], npt.ArrayLike], clf: Model, data: _Data,
+                     clf_motion: Model | None = None) -> dict[str, dict]:
     """Style transfer of the outputs ``make(src_mask, j)`` ((n, T, 96) z-space windows for the test windows of
     ``src_mask`` in the style of speaker j) for each pair of :func:`transfer_pairs` (every ordered pair, or
     (s, s + 1 mod N) under the official protocol, whose IS is then the official one-split estimate), per pair
@@ -96,12 +107,13 @@ def _transfer_scores(make, clf, data, clf_motion=None):
         res[f"{data.speakers[i]}->{data.speakers[j]}"] = d
     pooled = pooled_transfer(probs_all, compat=data.compat)
     if motion_all:
-        q = pooled_transfer(motion_all, compat=data.compat)
-        pooled.update(is_motion=q["is"], is_motion_std=q["is_std"], transfer_acc_motion=q["transfer_acc"])
+        qp = pooled_transfer(motion_all, compat=data.compat)
+        pooled.update(is_motion=qp["is"], is_motion_std=qp["is_std"], transfer_acc_motion=qp["transfer_acc"])
     return {"pairs": res, "pooled": pooled}
 
 
-def _transfer(model, clf, data, style_of_global, clf_motion=None):
+def _transfer(model: Model, clf: Model, data: _Data, style_of_global: Callable[[torch.Tensor], torch.Tensor],
+              clf_motion: Model | None = None) -> dict[str, dict]:
     test = data.windows("test")
     return _transfer_scores(
         lambda m, j: _generate(model, test[AUDIO][m], style_of_global(torch.full((int(m.sum()),), j)),
@@ -109,7 +121,7 @@ def _transfer(model, clf, data, style_of_global, clf_motion=None):
         clf, data, clf_motion)
 
 
-def _transfer_controls(data, seed, clf, clf_motion=None) -> dict:
+def _transfer_controls(data: _Data, seed: int, clf: Model, clf_motion: Model | None = None) -> dict[str, dict]:
     """The style-transfer controls: ``target_mean_pose`` (the target's mean training pose held still) and
     ``target_random_window`` (for each source window a random training window of the target, rng seeded by
     (seed, 2)), scored like the model's transfer outputs."""
@@ -119,16 +131,16 @@ def _transfer_controls(data, seed, clf, clf_motion=None) -> dict:
     means = {j: tr_pose[tr_style == j].mean((0, 1)) for j in np.unique(tr_style)}
     rng = np.random.default_rng([int(seed), 2])
 
-    def held(m, j):
+    def held(m: np.ndarray, j: int) -> np.ndarray:
         return np.broadcast_to(means[j], (int(m.sum()), T, tr_pose.shape[-1]))
 
-    def window(m, j):
+    def window(m: np.ndarray, j: int) -> np.ndarray:
         return tr_pose[rng.choice(np.flatnonzero(tr_style == j), size=int(m.sum()))]
     return {"target_mean_pose": _transfer_scores(held, clf, data, clf_motion),
             "target_random_window": _transfer_scores(window, clf, data, clf_motion)}
 
 
-def pooled_transfer(probs_by_target: list[tuple[np.ndarray, int]], compat=None) -> dict:
+def pooled_transfer(probs_by_target: list[tuple[np.ndarray, int]], compat: str | None = None) -> dict[str, float]:
     """IS (10 splits, mean and std; ``compat="mixstage"``: the official one split) and the fraction classified
     as the target, over the style-transfer outputs of every pair: ``probs_by_target`` holds each pair's
     classifier probabilities (n, C) and its target."""

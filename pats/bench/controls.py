@@ -2,15 +2,21 @@
 from __future__ import annotations
 
 
+from collections.abc import Callable, Hashable, Iterable, Mapping
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 import torch
 
 from .. import metrics as pm
 from .core import AUDIO, POSE, _to104
 
+if TYPE_CHECKING:
+    from .core import Progress, _Data
+
 # ------------------------------------------------------------------------------------- shuffled audio
 
-def _cycle(keys: list, rng) -> dict:
+def _cycle(keys: list, rng: np.random.Generator) -> dict:
     """A random cyclic permutation of ``keys`` (Sattolo's algorithm): a derangement, key -> image."""
     a = list(keys)
     for i in range(len(a) - 1, 0, -1):
@@ -19,7 +25,7 @@ def _cycle(keys: list, rng) -> dict:
     return dict(zip(keys, a))
 
 
-def derangement(keys: list, groups: dict, rng) -> dict | None:
+def derangement(keys: Iterable[Hashable], groups: Mapping[Any, Hashable], rng: np.random.Generator) -> dict | None:
     """A seeded derangement of ``keys`` (no key maps to itself), within each group of two or more keys (a
     random cycle); the keys alone in their group form one cycle among themselves, or, a single one, are put
     into another group's cycle. None when there are fewer than two keys."""
@@ -44,7 +50,7 @@ def derangement(keys: list, groups: dict, rng) -> dict | None:
     return perm
 
 
-def shuffled_audio_donors(data, seed, draw: int = 0) -> tuple[np.ndarray | None, dict | None]:
+def shuffled_audio_donors(data: _Data, seed: int, draw: int = 0) -> tuple[np.ndarray | None, dict | None]:
     """For the shuffled-audio control: per test window the index of the test window whose audio it gets, and
     the interval map ``{interval: donor interval}``; ``(None, None)`` with fewer than two test intervals.
 
@@ -62,7 +68,7 @@ def shuffled_audio_donors(data, seed, draw: int = 0) -> tuple[np.ndarray | None,
     perm = derangement(keys, {k: spk[src == k][0] for k in keys}, rng)
     if perm is None:
         return None, None
-    unit = {}
+    unit: dict[str, str] = {}
     for i, s_ in zip(iid, src):
         unit.setdefault(s_, i)  # the first unit (speaker) holding a source interval
     rows = {s_: np.flatnonzero(iid == unit[s_]) for s_ in keys}
@@ -75,17 +81,18 @@ def shuffled_audio_donors(data, seed, draw: int = 0) -> tuple[np.ndarray | None,
 PERMUTATIONS = 199
 
 
-def _pooled_pck(data, pred, gt, style) -> dict:
+def _pooled_pck(data: _Data, pred: np.ndarray, gt: np.ndarray, style: np.ndarray) -> dict:
     """Pooled PCK of predictions, over all test windows and per speaker: {"pooled": x, "per_speaker": {...}}."""
     frame = pm.pck_frames(_to104(data.pixels(pred)), _to104(data.pixels(gt)), compat=data.compat).mean(-1)
-    out = {"pooled": float(frame.mean()), "per_speaker": {}}
+    out: dict[str, Any] = {"pooled": float(frame.mean()), "per_speaker": {}}
     for i, spk in enumerate(data.speakers):
         if (style == i).any():
             out["per_speaker"][spk] = float(frame[style == i].mean())
     return out
 
 
-def audio_null(gen, data, seed, permutations: int = PERMUTATIONS, progress=None) -> dict | None:
+def audio_null(gen: Callable[[torch.Tensor], np.ndarray], data: _Data, seed: int, permutations: int = PERMUTATIONS,
+               progress: Progress | None = None) -> dict | None:
     """The permutation null of audio use: the model's pooled PCK (over all test windows and per speaker) when
     driven by ``permutations`` random re-pairings of audio and test intervals (:func:`shuffled_audio_donors`
     draws 0 .. permutations - 1, the first being the scored ``shuffled_audio`` control), beside its PCK on the
@@ -97,7 +104,8 @@ def audio_null(gen, data, seed, permutations: int = PERMUTATIONS, progress=None)
     per re-pairing."""
     test = data.windows("test")
     gt, style = test[POSE].numpy(), test["style"].numpy()
-    null = {"pooled": [], "per_speaker": {spk: [] for spk in data.speakers if (style == data.speakers.index(spk)).any()}}
+    null: dict[str, Any] = {"pooled": [], "per_speaker": {spk: [] for spk in data.speakers
+                                                         if (style == data.speakers.index(spk)).any()}}
     for k in range(int(permutations)):
         donor, _ = shuffled_audio_donors(data, seed, k)
         if donor is None:

@@ -2,7 +2,11 @@
 from __future__ import annotations
 
 import hashlib
+import os
 import warnings
+from collections.abc import Callable, Iterable, Sequence
+from types import ModuleType
+from typing import TYPE_CHECKING, Any, TypeAlias
 
 import numpy as np
 import torch
@@ -11,6 +15,19 @@ from .. import metrics as pm
 from .. import tables
 from ..registry import PROTOCOLS
 from .. import skeleton as sk
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
+
+    from ..corpus import Corpus
+    from ..dataset import PATSDataset
+    from ..models.priors import Priors
+
+    #: A pats.models model as the harness builds, trains, loads and runs it (``generate``, ``train_step``,
+    #: ``predict_proba``, which pats.models.base.Trainable does not declare).
+    Model: TypeAlias = Any
+    #: A progress callback of the harness: it gets each event dict.
+    Progress: TypeAlias = Callable[[dict], None]
 
 POSE = "pose/normalize"
 AUDIO = "audio/log_mel_400"
@@ -34,8 +51,8 @@ SELECT_NAMES = {"l1": "L1", "pck": "PCK", "spatialNorm": "spatialNorm"}
 HIGHER_IS_BETTER = ("pck",)
 #: Per protocol: the audio alignment (PATSDataset ``audio=``), the hop of the dev windows of the selection pass
 #: and the default selection key.
-PROTOCOL_SETTINGS = {"paper": {"audio": "resample", "dev_hop": None, "select": "l1"},
-                     "official": {"audio": "strided", "dev_hop": 5, "select": "spatialNorm"}}
+PROTOCOL_SETTINGS: dict[str, dict[str, Any]] = {"paper": {"audio": "resample", "dev_hop": None, "select": "l1"},
+                                                "official": {"audio": "strided", "dev_hop": 5, "select": "spatialNorm"}}
 #: Seed of the fixed shuffle of the dev windows before they are cut into the official selection pass's calls.
 DEV_ORDER_SEED = 0
 #: Tolerance of timing_f1, pose frames at 15 fps.
@@ -59,7 +76,7 @@ CONTROL_DOC = {
 _KEEP = sk.feature_columns(pm.KEPT_JOINTS)  # the 96 columns kept by drop_joints="mixstage", in order
 
 
-def sha256_file(path) -> str:
+def sha256_file(path: str | os.PathLike) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for chunk in iter(lambda: f.read(1 << 20), b""):
@@ -73,12 +90,12 @@ def _to104(x96: np.ndarray) -> np.ndarray:
     return out
 
 
-def _stack(ds, idx) -> dict:
+def _stack(ds: PATSDataset, idx: Iterable[int]) -> dict[str, torch.Tensor]:
     items = [ds[int(i)] for i in idx]
     return {k: torch.stack([it[k] for it in items]) for k in (POSE, AUDIO, "style")}
 
 
-def _runs(ids: np.ndarray) -> list[int]:
+def _runs(ids: npt.ArrayLike) -> list[int]:
     """Lengths of the runs of equal consecutive values of ``ids``, in order."""
     ids = np.asarray(ids)
     if not len(ids):
@@ -90,7 +107,8 @@ def _runs(ids: np.ndarray) -> list[int]:
 class _Data:
     """The datasets, statistics and k-means priors of one speaker set, under one protocol (:data:`PROTOCOLS`)."""
 
-    def __init__(self, corpus, speakers, batch_size, protocol: str = "paper", progress=None):
+    def __init__(self, corpus: Corpus, speakers: Iterable[str], batch_size: int, protocol: str = "paper",
+                 progress: Progress | None = None) -> None:
         from ..dataset import PATSDataset
         from ..models import priors as pr
         from ..stats import compute_stats
@@ -116,11 +134,11 @@ class _Data:
         self.splits["test"] = PATSDataset(corpus, self.speakers, split="test", hop=None, **kw)
         done(4)
         self.batch_size = batch_size
-        self._priors = {}
+        self._priors: dict[int, Priors] = {}
         self._corpus = corpus
-        self._pr = pr
-        self._cache = {}
-        self._iids = {}
+        self._pr: ModuleType = pr
+        self._cache: dict[str, dict[str, torch.Tensor]] = {}
+        self._iids: dict[str, np.ndarray] = {}
 
     @property
     def mean_pose(self) -> np.ndarray:
@@ -128,7 +146,7 @@ class _Data:
         Expressiveness mean), 0 in the masked joints' columns."""
         return _to104(self.pixels(np.zeros((1, len(_KEEP)))))[0]
 
-    def calls(self, split: str = "test", mask=None) -> list[int] | None:
+    def calls(self, split: str = "test", mask: npt.ArrayLike | None = None) -> list[int] | None:
         """The official calls of a split's windows (restricted to ``mask``): one per interval, its number of
         windows, in window order; None under the paper protocol (windows are generated and scored as such)."""
         if self.protocol != "official":
@@ -139,23 +157,23 @@ class _Data:
         iid = self._iids[split]
         return _runs(iid if mask is None else iid[np.asarray(mask)])
 
-    def priors(self, M):
+    def priors(self, M: int) -> Priors:
         if M not in self._priors:
             self._priors[M] = self._pr.compute_priors(self._corpus, self.speakers, M=M)
         return self._priors[M]
 
-    def windows(self, split):
+    def windows(self, split: str) -> dict[str, torch.Tensor]:
         """All windows of a split (dev/test/train) as stacked tensors, cached."""
         if split not in self._cache:
             ds = self.train if split == "train" else self.splits[split]
             self._cache[split] = _stack(ds, range(len(ds)))
         return self._cache[split]
 
-    def pixels(self, z):
+    def pixels(self, z: npt.ArrayLike) -> np.ndarray:
         return np.asarray(self.train.denormalize(POSE, np.asarray(z, np.float32)), np.float64)
 
 
-def _protocol(protocol) -> str:
+def _protocol(protocol: str) -> str:
     if protocol not in PROTOCOLS:
         raise ValueError(f"protocol: one of {', '.join(map(repr, PROTOCOLS))}, not {protocol!r}")
     return protocol
@@ -170,13 +188,13 @@ def transfer_pairs(n: int, protocol: str = "paper") -> list[tuple[int, int]]:
     return [(i, j) for i in range(n) for j in range(n) if i != j]
 
 
-def _labels(data, z, compat=None, sizes=None):
+def _labels(data: _Data, z: np.ndarray, compat: str | None = None, sizes: Sequence[int] | None = None) -> np.ndarray:
     if compat is None:
         return data.priors(8).labels(data.pixels(z))
     return pm.mode_labels(data.pixels(z), data.priors(8), compat=compat, sizes=sizes)
 
 
-def normalize_pose(data, px96) -> np.ndarray:
+def normalize_pose(data: _Data, px96: npt.ArrayLike) -> np.ndarray:
     """``pose/normalize`` pixels with the masked joints dropped, (..., 96), to the z-space of the run's
     statistics, exactly as PATSDataset does: ``(x - mean) / sqrt(var + EPS)`` in float32 (the counterpart of
     ``data.pixels``)."""
@@ -187,13 +205,17 @@ def normalize_pose(data, px96) -> np.ndarray:
     return (np.asarray(px96, np.float32) - mean) * inv
 
 
-def _metrics(pred_z, gt_z, p_px, g_px, p_lab, g_lab, mean_px104, groups, onsets=None, strokes=None,
-             spatial_mean=None, compat=None, sizes=None) -> dict:
+def _metrics(pred_z: np.ndarray, gt_z: np.ndarray, p_px: np.ndarray, g_px: np.ndarray, p_lab: np.ndarray,
+             g_lab: np.ndarray, mean_px104: np.ndarray, groups: npt.ArrayLike,
+             onsets: Iterable[np.ndarray] | None = None, strokes: Iterable[np.ndarray] | None = None,
+             spatial_mean: np.ndarray | None = None, compat: str | None = None,
+             sizes: Sequence[int] | None = None) -> dict[str, float]:
     """``compat="mixstage"``: the official definitions, the windows of each call (``sizes``, windows per call)
     joined into one sequence (one call per test interval)."""
     if compat is None:
         out = pm.pck(p_px, g_px)
     else:
+        assert sizes is not None  # the official calls come with compat
         frames = [int(n) * p_px.shape[1] for n in sizes]
         p_seq, g_seq = p_px.reshape(-1, sk.N_FEATURES), g_px.reshape(-1, sk.N_FEATURES)
         out = pm.pck(p_seq, g_seq, compat=compat, sizes=frames)
@@ -209,9 +231,11 @@ def _metrics(pred_z, gt_z, p_px, g_px, p_lab, g_lab, mean_px104, groups, onsets=
     keys = list(STYLE_METRICS) + ["f1_macro", "diversity_within", "fid"]
     peaks = pm.velocity_peaks(p_px) if onsets is not None or strokes is not None else None
     if onsets is not None:
+        assert peaks is not None  # found where onsets or strokes are given
         out["beat_consistency"] = pm.beat_consistency(peaks, list(onsets))
         keys.append("beat_consistency")
     if strokes is not None:
+        assert peaks is not None
         t = pm.timing_f1(peaks, list(strokes), tol=TIMING_TOL)
         out.update(timing_f1=t["f1"], timing_precision=t["precision"], timing_recall=t["recall"])
         keys += list(TIMING_METRICS)
@@ -227,7 +251,9 @@ def _metrics(pred_z, gt_z, p_px, g_px, p_lab, g_lab, mean_px104, groups, onsets=
     return {k: float(out[k]) for k in keys}
 
 
-def score(data, pred_z, gt_z, mean_px104, groups=None, onsets=None, strokes=None) -> dict:
+def score(data: _Data, pred_z: npt.ArrayLike, gt_z: npt.ArrayLike, mean_px104: np.ndarray,
+          groups: npt.ArrayLike | None = None, onsets: Iterable[np.ndarray] | None = None,
+          strokes: Iterable[np.ndarray] | None = None) -> dict[str, float]:
     """Metrics of z-space (N, T, 96) predictions against the GT, clean definitions: STYLE_METRICS,
     ``f1_macro``, ``diversity_within``, ``fid`` and the EXPRESSIVE_METRICS (about ``data.mean_pose``);
     ``beat_consistency`` with ``onsets`` (per window the audio onset frames) and the TIMING_METRICS with
@@ -239,7 +265,7 @@ def score(data, pred_z, gt_z, mean_px104, groups=None, onsets=None, strokes=None
                     _labels(data, gt_z), mean_px104, groups, onsets, strokes, spatial_mean=data.mean_pose)
 
 
-def _intervals(data, pred, gt) -> dict:
+def _intervals(data: _Data, pred: np.ndarray, gt: np.ndarray) -> dict[str, list]:
     """Per test interval: its speaker, the sum of per-frame PCK over its windows' frames and the frame count
     (what the paired bootstrap resamples; ``sum(pck_sum) / sum(frames)`` is the pooled PCK; under the official
     protocol the per-frame PCK of the official definition, whose pooled mean is the mean of its ``pck_0.1``
@@ -256,7 +282,7 @@ class _Scorer:
     """What every scored entry shares on the test windows: the GT in pixels and modes, the speakers, the audio
     onsets and (with a truth file) the true strokes."""
 
-    def __init__(self, data, truth: dict | None = None):
+    def __init__(self, data: _Data, truth: dict | None = None) -> None:
         test = data.windows("test")
         self.data = data
         self.gt = test[POSE].numpy().astype(np.float64)
@@ -272,13 +298,13 @@ class _Scorer:
         self.onsets = pm.audio_onsets(mel) if len(mel) else []
         self.strokes = None if truth is None else truth["strokes"]
 
-    def __call__(self, pred) -> dict:
+    def __call__(self, pred: npt.ArrayLike) -> dict[str, Any]:
         """Per speaker and pooled, from predictions aligned with the test windows, and the per-interval PCK."""
         pred = np.asarray(pred, np.float64)
         data = self.data
         p_px, p_lab = _to104(data.pixels(pred)), _labels(data, pred, data.compat, data.calls("test"))
 
-        def one(m):
+        def one(m: np.ndarray) -> dict[str, float]:
             idx = np.flatnonzero(m)
             return _metrics(pred[idx], self.gt[idx], p_px[idx], self.gt_px[idx], p_lab[idx], self.gt_labels[idx],
                             self.mean_px, self.style[idx], [self.onsets[i] for i in idx],
@@ -289,11 +315,11 @@ class _Scorer:
                 "intervals": _intervals(self.data, pred, self.gt)}
 
 
-def _score_all(data, pred, test=None) -> dict:
+def _score_all(data: _Data, pred: npt.ArrayLike, test: object = None) -> dict[str, Any]:
     """Per speaker and pooled, from predictions aligned with the test windows (no truth file)."""
     return _Scorer(data)(pred)
 
 
-def _protocol_message(where, found: str, wanted: str) -> str:
+def _protocol_message(where: str | os.PathLike, found: str, wanted: str) -> str:
     return (f"{where} was made under protocol {found!r}; it is not resumed under protocol {wanted!r} "
             f"(give another --out, or --protocol {found})")

@@ -2,7 +2,10 @@
 from __future__ import annotations
 
 import json
+import os
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -13,7 +16,7 @@ from .training import _generate, dev_history
 
 # ------------------------------------------------------------------------------------------ pictures
 
-def read_results(run_dir) -> dict:
+def read_results(run_dir: str | os.PathLike) -> dict:
     """The results.json of a finished bench run folder; ValueError naming the folder and what to give instead."""
     run_dir = Path(run_dir)
     path = run_dir / "results.json"
@@ -31,8 +34,10 @@ def read_results(run_dir) -> dict:
     return results
 
 
-def render_run(run_dir, out=None, corpus=None, windows: int = 4, seed: int = 0, run_seed: int = 0,
-               audio=None, progress=None) -> list[Path]:
+def render_run(run_dir: str | os.PathLike, out: str | os.PathLike | None = None,
+               corpus: str | os.PathLike | None = None, windows: int = 4, seed: int = 0, run_seed: int = 0,
+               audio: str | os.PathLike | None = None,
+               progress: Callable[[int, int], None] | None = None) -> list[Path]:
     """Pictures of a finished bench run into ``out`` (default ``<run_dir>/render``): for ``windows`` random
     test windows a video of the ground truth beside the generated gestures (shoulder-normalised pixels,
     root-relative; the masked neck, nose and eyes at the root), the style x content grid of style transfer
@@ -75,8 +80,9 @@ def render_run(run_dir, out=None, corpus=None, windows: int = 4, seed: int = 0, 
     picked = sorted(rng.choice(len(gt_px), size=min(windows, len(gt_px)), replace=False))
     table = data.splits["test"].window_table() if audio is not None else None  # rows in window order
     for k, i in enumerate(picked):
-        sound = {}
+        sound: dict[str, Any] = {}
         if table is not None:
+            assert audio is not None  # the table is read for the audio
             found = render.audio_source(source, str(table["interval_id"].iloc[i]), audio)
             if found is not None:
                 sound = dict(audio=found[0], audio_offset=found[1] + int(table["start_frame"].iloc[i]) / FPS)

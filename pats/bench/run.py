@@ -4,9 +4,12 @@ from __future__ import annotations
 import csv
 import inspect
 import json
+import os
 import re
 import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -26,9 +29,14 @@ from .controls import PERMUTATIONS, audio_null, shuffled_audio_donors
 from .training import _generate, train_run
 from .classifier import _transfer, _transfer_controls, train_classifier
 
+if TYPE_CHECKING:
+    from ..corpus import Corpus
+    from ..suites import Entry
+    from .core import Model, Progress
+
 # ------------------------------------------------------------------------------------------ the bench
 
-def _references(data, seed):
+def _references(data: _Data, seed: int) -> dict[str, np.ndarray]:
     test = data.windows("test")
     train = data.windows("train")
     n, T = test[POSE].shape[:2]
@@ -59,7 +67,7 @@ def _summarise(per_seed: dict) -> dict:
     return out
 
 
-def _nan_to_none(x):
+def _nan_to_none(x: Any) -> Any:
     if isinstance(x, dict):
         return {k: _nan_to_none(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
@@ -69,10 +77,13 @@ def _nan_to_none(x):
     return x
 
 
-def run_bench(corpus, model="mixstage", speakers=None, preset="cpu", seeds=(0,), steps=1000, device="cpu",
-              out="bench", batch_size=16, eval_every=None, progress=None, select=None, classifier_steps=300,
-              model_settings=None, classifier_settings=None, classifier_dir=None, truth=None,
-              permutations=PERMUTATIONS, protocol="paper") -> dict:
+def run_bench(corpus: Corpus | str | os.PathLike, model: str = "mixstage", speakers: Sequence[str] | None = None,
+              preset: str = "cpu", seeds: Iterable[int] = (0,), steps: int = 1000, device: str = "cpu",
+              out: str | os.PathLike = "bench", batch_size: int = 16, eval_every: int | None = None,
+              progress: Progress | None = None, select: str | None = None, classifier_steps: int = 300,
+              model_settings: Mapping[str, Any] | None = None, classifier_settings: Mapping[str, Any] | None = None,
+              classifier_dir: str | os.PathLike | None = None, truth: str | os.PathLike | None = None,
+              permutations: int = PERMUTATIONS, protocol: str = "paper") -> dict:
     """Train ``model`` for ``steps`` iterations per seed (one model per speaker for s2g/cmixgan), select on
     dev, evaluate on test beside the controls (:data:`CONTROLS`), and write results.json / results.csv /
     table.md into ``out``. Re-running with the same ``out`` resumes (under the same ``protocol`` only).
@@ -128,7 +139,7 @@ def run_bench(corpus, model="mixstage", speakers=None, preset="cpu", seeds=(0,),
               "motion_classifier": MOTION_VIEW, "permutations": int(permutations), "protocol": protocol,
               "dev_hop": PROTOCOL_SETTINGS[protocol]["dev_hop"],
               "transfer_pairs": "(s + 1) mod N" if protocol == "official" else "all ordered pairs"}
-    timings = {}
+    timings: dict[str, float] = {}
     t = time.perf_counter()
     data = _Data(corpus, speakers, batch_size, protocol, progress)  # an unknown speaker fails here
     if int(batch_size) > len(data.train):
@@ -138,6 +149,8 @@ def run_bench(corpus, model="mixstage", speakers=None, preset="cpu", seeds=(0,),
     out.mkdir(parents=True, exist_ok=True)
     timings["data_seconds"] = time.perf_counter() - t
     multi = model not in SINGLE_SPEAKER and len(speakers) > 1
+    clf_info: dict | None
+    clf_m_info: dict | None
     clf, clf_info, clf_m, clf_m_info = None, None, None, None
     if multi and main:
         t = time.perf_counter()
@@ -150,16 +163,19 @@ def run_bench(corpus, model="mixstage", speakers=None, preset="cpu", seeds=(0,),
     test = data.windows("test")
     scorer = _Scorer(data, gt) if main else None
     names = [model, *TRIVIAL, "shuffled_audio"] + (["oracle"] if gt is not None and gt["oracle"] is not None else [])
-    runs = {r: {} for r in names + (list(TRANSFER_CONTROLS) if multi else [])}
+    runs: dict[str, dict[str, Any]] = {r: {} for r in names + (list(TRANSFER_CONTROLS) if multi else [])}
     oracle_res = None
     for seed in seeds:
         seed = int(seed)
         t = time.perf_counter()
         sdir = out / f"seed{seed}"
+        mk: Callable[[], Model]
+        gen: Callable[[torch.Tensor], np.ndarray]
         if model in SINGLE_SPEAKER:
-            bests, sel = {}, {}
+            bests: dict[str, tuple[Model, Callable[[torch.Tensor], torch.Tensor]]] = {}
+            sel: dict[str, dict] = {}
             for spk in speakers:
-                def mk(spk=spk):
+                def mk(spk: str = spk) -> Model:
                     return build(model, preset=preset, n_speakers=1, seed=seed, device=dev, **model_settings)
                 best, info, style_of = train_run(mk, data, [spk], sdir / f"{model}_{spk}", seed, steps,
                                                  eval_every, dev, select, progress, f"{model}_{spk}")
@@ -167,7 +183,7 @@ def run_bench(corpus, model="mixstage", speakers=None, preset="cpu", seeds=(0,),
             if not main:
                 continue
 
-            def gen(audio, bests=bests):
+            def gen(audio: torch.Tensor, bests: dict = bests) -> np.ndarray:
                 pred = np.zeros(test[POSE].shape, np.float64)
                 for spk, (best, style_of) in bests.items():
                     m = test["style"].numpy() == speakers.index(spk)
@@ -175,7 +191,7 @@ def run_bench(corpus, model="mixstage", speakers=None, preset="cpu", seeds=(0,),
                         pred[m] = _generate(best, audio[m], style_of(test["style"][m]), sizes=data.calls("test", m))
                 return pred
         else:
-            def mk():
+            def mk() -> Model:
                 return build(model, preset=preset, n_speakers=len(speakers), seed=seed, device=dev,
                              **model_settings)
             best, sel, style_of = train_run(mk, data, speakers, sdir / model, seed, steps, eval_every, dev,
@@ -183,8 +199,10 @@ def run_bench(corpus, model="mixstage", speakers=None, preset="cpu", seeds=(0,),
             if not main:
                 continue
 
-            def gen(audio, best=best, style_of=style_of):
+            def gen(audio: torch.Tensor, best: Model = best,
+                    style_of: Callable[[torch.Tensor], torch.Tensor] = style_of) -> np.ndarray:
                 return _generate(best, audio, style_of(test["style"]), sizes=data.calls("test"))
+        assert scorer is not None  # main
         res = scorer(gen(test[AUDIO]))
         res["selection"] = sel
         if multi:
@@ -200,6 +218,7 @@ def run_bench(corpus, model="mixstage", speakers=None, preset="cpu", seeds=(0,),
                                                      "permutation": audio_null(gen, data, seed, permutations,
                                                                                progress)}
         if "oracle" in runs:
+            assert gt is not None  # the oracle is the truth file's
             oracle_res = oracle_res or scorer(gt["oracle"])  # the same for every seed
             runs["oracle"][f"seed{seed}"] = oracle_res
         if multi:
@@ -209,7 +228,7 @@ def run_bench(corpus, model="mixstage", speakers=None, preset="cpu", seeds=(0,),
             progress({"event": "seed_done", "seed": seed, "pooled": res["pooled"]})
     if not main:
         return {}
-    skipped = {}
+    skipped: dict[str, str] = {}
     if not runs["shuffled_audio"]:
         skipped["shuffled_audio"] = "the test split has fewer than two intervals"
     if gt is not None and gt["oracle"] is None:
@@ -266,7 +285,7 @@ def _check_model(model: str) -> None:
         raise ValueError(f"model {model!r}: {what}; give one of {', '.join(names)}")
 
 
-def _check_seeds(seeds) -> list[int]:
+def _check_seeds(seeds: Iterable[int]) -> list[int]:
     """The training seeds as a list of distinct non-negative integers; ValueError otherwise."""
     try:
         out = [int(s) for s in seeds]
@@ -324,12 +343,13 @@ def _check_protocol(out: Path, cdir: Path, protocol: str) -> None:
             raise ValueError(_protocol_message(where, p, protocol))
 
 
-def corpus_speakers(corpus) -> list[str]:
+def corpus_speakers(corpus: Corpus) -> list[str]:
     """The speakers of a corpus with at least one complete interval, sorted."""
     return sorted(corpus.summary()["speaker"].astype(str).unique())
 
 
-def suite_steps(entries, models, seeds, steps: int, classifier_steps: int) -> dict[tuple[str, str], int]:
+def suite_steps(entries: Iterable[Entry], models: Iterable[str], seeds: Sequence[int], steps: int,
+                classifier_steps: int) -> dict[tuple[str, str], int]:
     """The training steps of every run of a suite, (set key, model) -> steps: each seed's training (one a
     speaker for the single-speaker models), and the set's two style classifiers in its first multi-speaker
     model's run (the runs of a set share them)."""
@@ -352,7 +372,10 @@ class GridProgress:
     counts whole, resumed or not) and the seconds left at the rate of the steps trained in this process
     (None before the first), after each step and each finished run."""
 
-    def __init__(self, progress, suite: str, plan: dict[tuple[str, str], int], clock=time.monotonic):
+    first: float | None
+
+    def __init__(self, progress: Progress, suite: str, plan: dict[tuple[str, str], int],
+                 clock: Callable[[], float] = time.monotonic) -> None:
         self.progress, self.suite, self.plan, self.clock = progress, suite, plan, clock
         self.finished = 0  # steps of the finished runs
         self.runs_done = 0
@@ -397,8 +420,9 @@ class GridProgress:
                        "done": done, "total": total, "eta_s": eta})
 
 
-def run_suite(corpus, suite="table1", models=None, out="bench", progress=None, protocol="paper",
-              **settings) -> dict:
+def run_suite(corpus: Corpus | str | os.PathLike, suite: str = "table1", models: Iterable[str] | None = None,
+              out: str | os.PathLike = "bench", progress: Progress | None = None, protocol: str = "paper",
+              **settings: Any) -> dict:
     """Run one of the paper's grids (``pats.suites``: ``table1`` or ``table2``) with :func:`run_bench`, one run
     folder per (speaker set, model) under ``out/<set>/<model>/`` (the runs of a set share
     ``out/<set>/classifier``), and write ``out/<suite>.md`` (the paper's layout, its numbers beside ours) and

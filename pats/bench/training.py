@@ -2,8 +2,11 @@
 from __future__ import annotations
 
 import json
+import os
 import time
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -15,13 +18,19 @@ from .core import (
     AUDIO, DEV_ORDER_SEED, HIGHER_IS_BETTER, POSE, SELECT_NAMES, _protocol_message, _stack, _to104,
 )
 
+if TYPE_CHECKING:
+    import numpy.typing as npt
+
+    from .core import Model, Progress, _Data
+
 # ------------------------------------------------------------------------------------------ training
 
-def _seed_step(seed, step):
+def _seed_step(seed: int, step: int) -> None:
     torch.manual_seed((int(seed) * 1_000_003 + int(step)) % (2 ** 63))
 
 
-def _generate(model, audio, style, bs=64, sizes=None):
+def _generate(model: Model, audio: torch.Tensor, style: torch.Tensor | None, bs: int = 64,
+              sizes: Sequence[int] | None = None) -> np.ndarray:
     """z-space poses of (N, T, mels) audio windows, in batches of ``bs`` windows; with ``sizes`` (windows per
     call, in order: :meth:`_Data.calls`) the windows of each call joined along time into one sequence and
     generated at once, as the official ``sample_loop`` does per test interval, and cut back into windows."""
@@ -40,7 +49,7 @@ def _generate(model, audio, style, bs=64, sizes=None):
     return torch.cat(outs).numpy()
 
 
-def _dev_calls(data, keep) -> tuple[np.ndarray, list[int]]:
+def _dev_calls(data: _Data, keep: npt.ArrayLike) -> tuple[np.ndarray, list[int]]:
     """The official selection pass over the dev windows of ``keep`` (a mask over ``data.windows("dev")``): their
     positions among the kept windows in a fixed shuffled order (``default_rng(DEV_ORDER_SEED)``, the same at
     every evaluation), and the calls (windows per call) that order is cut into, ``batch_size`` windows each,
@@ -54,14 +63,16 @@ def _dev_calls(data, keep) -> tuple[np.ndarray, list[int]]:
     return order, [min(bs, len(order) - i) for i in range(0, len(order), bs)]
 
 
-def _dev_score(model, data, ds_speakers, style_of, select):
+def _dev_score(model: Model, data: _Data, ds_speakers: Iterable[str], style_of: Callable[[torch.Tensor], torch.Tensor],
+               select: str) -> float | None:
     """The dev score of ``select`` with its true sign (PCK: higher is better), None without dev windows."""
     dev = data.windows("dev")
     keep = np.isin(dev["style"].numpy(), [data.speakers.index(s) for s in ds_speakers])
     if not keep.any():
         return None
-    audio, gt = dev[AUDIO][keep], dev[POSE][keep].numpy()
-    pred = _generate(model, audio, style_of(dev["style"][keep]))
+    # torch's stub leaves out numpy arrays as indices, which torch takes (a bool array: a mask)
+    audio, gt = dev[AUDIO][keep], dev[POSE][keep].numpy()  # type: ignore[index]
+    pred = _generate(model, audio, style_of(dev["style"][keep]))  # type: ignore[index]
     if select == "pck":
         return pm.pck(_to104(data.pixels(pred)), _to104(data.pixels(gt)))["pck"]
     if select == "spatialNorm":
@@ -73,7 +84,7 @@ def _dev_score(model, data, ds_speakers, style_of, select):
     return pm.l1(pred, gt, joints=None)
 
 
-def _save_state(run_dir, model, state):
+def _save_state(run_dir: Path, model: Model, state: dict) -> None:
     from ..models import checkpoint
     checkpoint.save(model, run_dir / "last", extra={"step": state["step"]})
     opt = {"optimizers": [o.state_dict() for o in _optimizers(model)],
@@ -83,7 +94,7 @@ def _save_state(run_dir, model, state):
     atomic.write_text(json.dumps(state, indent=1), run_dir / "state.json")
 
 
-def _optimizers(model):
+def _optimizers(model: Model) -> list[torch.optim.Optimizer]:
     return [o for o in (getattr(model, "opt_g", None), getattr(model, "opt_d", None), getattr(model, "opt", None))
             if o is not None]
 
@@ -109,7 +120,7 @@ def dev_history(state: dict, select: str) -> list[tuple[int, float]]:
     return [(h["step"], h["dev"]) for h in _true_sign(state, select)["history"]]
 
 
-def _load_state(run_dir, device, select):
+def _load_state(run_dir: Path, device: str | torch.device | None, select: str) -> tuple[Model, dict | None]:
     from ..models import checkpoint
     if not (run_dir / "state.json").is_file():
         return None, None
@@ -123,8 +134,10 @@ def _load_state(run_dir, device, select):
     return model, state
 
 
-def train_run(build_model, data, run_speakers, run_dir, seed, steps, eval_every, device, select="l1",
-              progress=None, label="model"):
+def train_run(build_model: Callable[[], Model], data: _Data, run_speakers: Sequence[str], run_dir: str | os.PathLike,
+              seed: int, steps: int, eval_every: int, device: str | torch.device | None, select: str = "l1",
+              progress: Progress | None = None,
+              label: str = "model") -> tuple[Model, dict, Callable[[torch.Tensor], torch.Tensor]]:
     """Train (or resume) one model on ``run_speakers`` (a subset of data.speakers); returns (best model, info,
     style_of): ``style_of`` maps the styles of ``data``'s windows to the model's own style ids."""
     from ..dataset import PATSDataset
@@ -148,8 +161,10 @@ def train_run(build_model, data, run_speakers, run_dir, seed, steps, eval_every,
         model = build_model()
         state = {"step": 0, "best": None, "best_step": None, "history": [], "protocol": data.protocol,
                  "dev_sign": "true"}
-    elif state.get("protocol", "paper") != data.protocol:
-        raise ValueError(_protocol_message(run_dir / "state.json", state.get("protocol", "paper"), data.protocol))
+    else:
+        assert state is not None  # a model loaded comes with its state
+        if state.get("protocol", "paper") != data.protocol:
+            raise ValueError(_protocol_message(run_dir / "state.json", state.get("protocol", "paper"), data.protocol))
     M = int(getattr(model.config, "M", 1) or 1)
     with distributed.main_first():  # rank 0 fits and caches the k-means priors
         pri = data.priors(M) if M > 1 and model.name in ("mixstage", "cmixgan") else None
@@ -157,7 +172,7 @@ def train_run(build_model, data, run_speakers, run_dir, seed, steps, eval_every,
     # style for dev/test: the run's own index of the speaker (0 for single-speaker runs)
     idx = {data.speakers.index(s): j for j, s in enumerate(run_speakers)}
 
-    def style_of(st):
+    def style_of(st: Iterable[Any]) -> torch.Tensor:
         return torch.tensor([idx[int(s)] for s in st], dtype=torch.long)
 
     step = int(state["step"])

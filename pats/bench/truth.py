@@ -1,15 +1,23 @@
 """The ground truth of a generated corpus: the oracle control and the true strokes."""
 from __future__ import annotations
 
+import os
+from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .core import _KEEP, normalize_pose, sha256_file
 
+if TYPE_CHECKING:
+    import numpy.typing as npt
+
+    from .core import _Data
+
 # ------------------------------------------------------------------------------------- ground truth
 
-def windows_from_intervals(data, per_interval: dict, split: str = "test") -> np.ndarray:
+def windows_from_intervals(data: _Data, per_interval: Mapping[str, npt.ArrayLike], split: str = "test") -> np.ndarray:
     """Cut per-interval ``pose/normalize`` arrays ``{interval_id: (n_frames, 104)}`` into the split's
     non-overlapping windows (the rows of ``window_table()``, in order), drop the masked joints and z-normalise
     with the run's statistics: (N, 64, 96) float32, aligned with ``data.windows(split)``."""
@@ -36,7 +44,7 @@ def _oracle_pose(oracle: np.ndarray, fps: float, start: float, n: int) -> np.nda
     return ps.normalize(data)
 
 
-def read_truth(path, data) -> dict:
+def read_truth(path: str | os.PathLike, data: _Data) -> dict:
     """The ground truth of a synthetic corpus (``pats synth``'s ``truth/truth.h5``) on the run's test windows:
     ``strokes`` (per test window the frames, 0-63, of its audio-caused strokes: ``strokes/time`` where
     ``strokes/audio``, at ``round((t - window start) * 15)``), ``oracle`` ((N, 64, 96) z-space windows of the
@@ -87,7 +95,7 @@ def read_truth(path, data) -> dict:
     return {"path": str(path), "sha256": sha256_file(path), "strokes": strokes, "oracle": oracle, "note": note}
 
 
-def _check_truth_file(path) -> None:
+def _check_truth_file(path: str | os.PathLike) -> None:
     """ValueError naming ``path`` unless it is an HDF5 file with pats synth's ``videos`` group."""
     import h5py
     path = Path(path)
