@@ -7,6 +7,17 @@ import numpy as np
 
 #: The rate of `pose/*`, `audio/silence` and `text/*`: PATS's 15 frames a second.
 FPS: float = 15.0
+#: The audio features' frame geometry, the one definition (DATASET.md, audio; pats.audio.LOG_MEL_400/512):
+#: log_mel_400 takes a 512-sample frame every 160 samples of 16 kHz audio, uncentred, so frame i is centred at
+#: (160 i + 256) / 16000 s (100 frames a second); log_mel_512 takes a centred 2048-sample frame every 512
+#: samples of the native rate sr, frame i at 512 i / sr s.
+SR_400 = 16000
+N_FFT_400 = 512
+WIN_400 = 400
+HOP_400 = 160
+RATE_400 = SR_400 / HOP_400
+N_FFT_512 = 2048
+HOP_512 = 512
 # Guards float round-off in t * fps (e.g. 0.2 * 15 = 3.0000000000000004, 7/15 * 15 = 6.999999999999999).
 _EPS = 1e-6
 
@@ -65,9 +76,9 @@ def frame_tokens(ids: np.ndarray, start_frame: np.ndarray, end_frame: np.ndarray
 
 def frame_times_400(n: int) -> np.ndarray:
     """Centre time in seconds of each of `n` log_mel_400 frames, relative to the segment start (16 kHz, hop 160)."""
-    return (160.0 * np.arange(n) + 256.0) / 16000.0
+    return (float(HOP_400) * np.arange(n) + N_FFT_400 / 2) / float(SR_400)
 
 
 def frame_times_512(n: int, sr: int) -> np.ndarray:
     """Centre time in seconds of each of `n` log_mel_512 frames at `sr` Hz, relative to the segment start."""
-    return 512.0 * np.arange(n) / sr
+    return float(HOP_512) * np.arange(n) / sr

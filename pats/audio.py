@@ -21,7 +21,8 @@ import soundfile as sf
 import soxr
 from numpy.lib.stride_tricks import sliding_window_view
 
-from .alignment import frame_times_400, frame_times_512  # noqa: F401  (part of this module's interface)
+from .alignment import (HOP_400, HOP_512, N_FFT_400, N_FFT_512, SR_400, WIN_400,  # noqa: F401  (interface)
+                        frame_times_400, frame_times_512)
 
 
 class AudioError(ValueError):
@@ -32,14 +33,13 @@ class AudioError(ValueError):
 #: reservoir of earlier frames, and at low bitrates the first ~0.3 s it decodes are wrong.
 MP3_PREROLL = 1.0
 
-SR_400 = 16000
 LOG_MEL_400: dict = {
     "sr": SR_400,
     "resample": "soxr_hq",
     "length": "round(len(y) * 16000 / sr) samples after resampling (cut or zero-padded)",
-    "n_fft": 512,
-    "hop_length": 160,
-    "win_length": 400,
+    "n_fft": N_FFT_400,
+    "hop_length": HOP_400,
+    "win_length": WIN_400,
     "window": "hann, periodic, zero-padded centrally to n_fft",
     "center": False,
     "spectrum": "magnitude",
@@ -55,9 +55,9 @@ LOG_MEL_400: dict = {
 }
 LOG_MEL_512: dict = {
     "sr": "native",
-    "n_fft": 2048,
-    "hop_length": 512,
-    "win_length": 2048,
+    "n_fft": N_FFT_512,
+    "hop_length": HOP_512,
+    "win_length": N_FFT_512,
     "window": "hann, periodic",
     "center": True,
     "pad_mode": "reflect",
@@ -221,7 +221,7 @@ def _mel(
 
 
 def _mel_400(dtype: type = np.float32) -> scipy.sparse.csr_matrix:
-    return _mel(SR_400, 512, 64, 125.0, 7500.0, None, dtype)
+    return _mel(SR_400, N_FFT_400, 64, 125.0, 7500.0, None, dtype)
 
 
 @lru_cache(maxsize=1)
@@ -231,13 +231,16 @@ def _band_weight_400() -> np.ndarray:
 
 def n_frames_400(duration: float) -> int:
     """Number of log_mel_400 frames for `duration` seconds; pass len(y) / sr to match an array exactly."""
-    n16 = round(duration * SR_400)
-    return 0 if n16 < 512 else 1 + (n16 - 512) // 160
+    return _n_frames_400_16k(round(duration * SR_400))
+
+
+def _n_frames_400_16k(n16: int) -> int:
+    return 0 if n16 < N_FFT_400 else 1 + (n16 - N_FFT_400) // HOP_400
 
 
 def n_frames_512(duration: float, sr: int) -> int:
     """Number of log_mel_512 frames for a segment of `duration` seconds at `sr` Hz."""
-    return 1 + round(duration * sr) // 512
+    return 1 + round(duration * sr) // HOP_512
 
 
 #: A log_mel_400 frame is recomputed in float64 when some band's value is below this fraction of
@@ -252,24 +255,24 @@ def log_mel_400(y: np.ndarray, sr: int, resample: str = "soxr_hq") -> np.ndarray
 
 
 def _log_mel_400_16k(y16: np.ndarray) -> np.ndarray:
-    n = 0 if len(y16) < 512 else 1 + (len(y16) - 512) // 160
+    n = _n_frames_400_16k(len(y16))
     out = np.empty((n, 64), np.float32)
     if n == 0:
         return out
     resolution = _F32_RESOLUTION_400 * _band_weight_400()
     # The 400-sample window sits centrally in each 512-sample frame, at offset 56.
-    frames = sliding_window_view(y16[56:], 400)[::160][:n]
+    frames = sliding_window_view(y16[(N_FFT_400 - WIN_400) // 2:], WIN_400)[::HOP_400][:n]
     dtype = np.float32
     for a in range(0, n, _CHUNK_400):
-        xw = frames[a:a + _CHUNK_400] * _window(400, dtype)
-        m = (_mel_400(dtype) @ np.abs(scipy.fft.rfft(xw, n=512, axis=-1, workers=1)).T).T
+        xw = frames[a:a + _CHUNK_400] * _window(WIN_400, dtype)
+        m = (_mel_400(dtype) @ np.abs(scipy.fft.rfft(xw, n=N_FFT_400, axis=-1, workers=1)).T).T
         # By Parseval, the frame's L2 norm is the RMS of its 512-point spectrum.
         rms = np.sqrt(np.einsum("ij,ij->i", xw, xw))
         unresolved = (m < rms[:, None] * resolution).any(axis=1)
         redo = np.flatnonzero(unresolved) if dtype == np.float32 else np.empty(0, np.intp)
         if len(redo):
-            xw64 = frames[a + redo].astype(np.float64) * _window(400, np.float64)
-            spec64 = np.abs(scipy.fft.rfft(xw64, n=512, axis=-1, workers=1))
+            xw64 = frames[a + redo].astype(np.float64) * _window(WIN_400, np.float64)
+            spec64 = np.abs(scipy.fft.rfft(xw64, n=N_FFT_400, axis=-1, workers=1))
             m[redo] = (_mel_400(np.float64) @ spec64.T).T
         out[a:a + len(m)] = m
         # Band-limited audio needs float64 nearly everywhere: skip the float32 pass while it does.
@@ -280,6 +283,7 @@ def _log_mel_400_16k(y16: np.ndarray) -> np.ndarray:
 
 def _frames_512(y: np.ndarray, n: int) -> list[tuple[int, np.ndarray]]:
     """The n centred 2048-sample frames of y (reflect padding), as (first frame index, frames view) pieces."""
+    # written out for N_FFT_512 = 2048 and HOP_512 = 512: 1024 is half a frame and two hops, 4096 two frames
     if len(y) <= 4096:
         # numpy's reflect padding also handles arrays shorter than the pad, as librosa 0.7 relied on.
         ypad = np.pad(y, 1024, mode="reflect") if len(y) else np.zeros(2048, y.dtype)
@@ -299,7 +303,7 @@ def _frames_512(y: np.ndarray, n: int) -> list[tuple[int, np.ndarray]]:
 def log_mel_512(y: np.ndarray, sr: int) -> np.ndarray:
     """PATS `audio/log_mel_512`: (frames, 128) float32 at the native rate."""
     y = _as_mono(y, sr)
-    n = 1 + len(y) // 512
+    n = 1 + len(y) // HOP_512
     out = np.empty((n, 128), np.float32)
     win = _window(2048)
     mel = _mel(int(sr), 2048, 128, 0.0, sr / 2.0, "slaney")

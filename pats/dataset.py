@@ -85,6 +85,7 @@ from torch.utils.data import DataLoader, Dataset, get_worker_info
 from torch.utils.data._utils.collate import default_collate
 
 from . import shards
+from .alignment import HOP_400, HOP_512, RATE_400
 from . import skeleton as sk
 from . import transforms as tf
 from .samplers import BalancedBatchSampler, DistributedWindowSampler  # noqa: F401  (also importable from here)
@@ -100,7 +101,8 @@ if TYPE_CHECKING:  # pandas is imported when a dataset is built: `from pats impo
 
 MODES: tuple[str, ...] = ("time", "resample", "strided")
 #: The original loader's nominal rates (`fs_map`), used by the "strided" mode only.
-FS_MAP: dict[str, int] = {"audio/log_mel_400": int(16.52 * 1000 / 160), "audio/log_mel_512": int(45.6 * 1000 / 512)}
+FS_MAP: dict[str, int] = {"audio/log_mel_400": int(16.52 * 1000 / HOP_400),
+                          "audio/log_mel_512": int(45.6 * 1000 / HOP_512)}
 #: Added to the variance in the z-normalisation (x - mean) / sqrt(var + EPS).
 EPS = 1e-8
 _TORCH_DTYPES = {np.dtype(np.float16): torch.float16, np.dtype(np.float32): torch.float32,
@@ -495,7 +497,7 @@ class PATSDataset(Dataset):
         n_time = {}
         for key in AUDIO_KEYS:
             if key in self.modalities:
-                rate = 100.0 if key == "audio/log_mel_400" else sel.sr / 512.0
+                rate = RATE_400 if key == "audio/log_mel_400" else sel.sr / HOP_512
                 n_time[key] = np.rint(self.window / FPS * np.asarray(rate, float) * np.ones(len(T))).astype(np.int64)
         self._n_time = n_time
 

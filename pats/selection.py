@@ -14,7 +14,7 @@ import numpy as np
 
 from . import shards
 from . import transforms as tf
-from .alignment import frame_times_400, frame_times_512
+from .alignment import HOP_400, HOP_512, N_FFT_400, RATE_400, SR_400, frame_times_400, frame_times_512
 from .speakers import pats_order, split_name
 
 if TYPE_CHECKING:  # pandas is imported when a selection is built
@@ -162,7 +162,7 @@ def _sample_rates(rows: pd.DataFrame) -> np.ndarray:
         n = rows["log_mel_512_length"].to_numpy(float)
         dur = rows["duration"].to_numpy(float)
         with np.errstate(divide="ignore", invalid="ignore"):
-            est = np.where(dur > 0, 512.0 * np.maximum(n - 1, 0) / dur, 0.0)
+            est = np.where(dur > 0, float(HOP_512) * np.maximum(n - 1, 0) / dur, 0.0)
         std = np.asarray(_STANDARD_RATES, float)
         near = std[np.abs(std[None, :] - est[:, None]).argmin(axis=1)]
         est = np.where(np.abs(near - est) <= 0.02 * near, near, est)
@@ -358,7 +358,7 @@ class Selection:
         return frame_times_512(n, self.sr[u])
 
     def audio_rate(self, u: int, key: str) -> float:
-        return 100.0 if key == "audio/log_mel_400" else float(self.sr[u]) / 512.0
+        return RATE_400 if key == "audio/log_mel_400" else float(self.sr[u]) / HOP_512
 
     def first_at(self, u: int, key: str, t: float) -> int:
         """Index of the first audio frame whose centre is at or after t (s from the interval start).
@@ -367,17 +367,17 @@ class Selection:
         would cost a pass over the interval's frames for every window.
         """
         if key == "audio/log_mel_400":
-            i = math.ceil(((t - _T_EPS) * 16000.0 - 256.0) / 160.0 - 1e-9)
+            i = math.ceil(((t - _T_EPS) * SR_400 - N_FFT_400 / 2) / HOP_400 - 1e-9)
         else:
-            i = math.ceil((t - _T_EPS) * float(self.sr[u]) / 512.0 - 1e-9)
+            i = math.ceil((t - _T_EPS) * float(self.sr[u]) / HOP_512 - 1e-9)
         return min(max(i, 0), int(self.length[key][u]))
 
     def first_at_many(self, units: np.ndarray, key: str, t: np.ndarray) -> np.ndarray:
         """`first_at` of many (unit, time) pairs at once."""
         if key == "audio/log_mel_400":
-            i = np.ceil(((t - _T_EPS) * 16000.0 - 256.0) / 160.0 - 1e-9)
+            i = np.ceil(((t - _T_EPS) * SR_400 - N_FFT_400 / 2) / HOP_400 - 1e-9)
         else:
-            i = np.ceil((t - _T_EPS) * self.sr[units] / 512.0 - 1e-9)
+            i = np.ceil((t - _T_EPS) * self.sr[units] / HOP_512 - 1e-9)
         return np.minimum(np.maximum(i, 0), self.length[key][units]).astype(np.int64)
 
     def __getstate__(self) -> dict:
