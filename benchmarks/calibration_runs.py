@@ -125,9 +125,9 @@ def main() -> None:
     wall = time.perf_counter() - t0
     speakers = args.speakers.split(",")
     report: dict = {"args": vars(args), "corpus_seconds": t_corpus, "wall_seconds": wall, "corpora": {}}
-    for c, (raw, out) in corpora.items():
+    for c in corpora:
         rows, summaries = [], []
-        for c_, m, run, cmd in jobs:
+        for c_, m, run, _cmd in jobs:
             if c_ == c:
                 res = json.loads((run / "results.json").read_text())
                 rows += cells(res, m, speakers)

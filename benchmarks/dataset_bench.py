@@ -172,6 +172,7 @@ def _read_rates(ds, indices) -> tuple[float, float]:
     it; (2) h5py slicing of the shard datasets with handles opened once and offsets looked up beforehand,
     the floor of reading from HDF5 at all."""
     import h5py
+
     from pats import shards
     sel = ds._sel
     units = ds._win_unit[indices]
@@ -257,6 +258,7 @@ def throughput(out: Path, items: int, rounds: int) -> dict:
 
 def child_startup(out: str, mode: str) -> None:
     import pandas  # noqa: F401  (imports, torch and pandas included, before the first measurement)
+
     import pats.dataset  # noqa: F401
     from pats.dataset import PATSDataset
     rss0 = vm_rss_mb()

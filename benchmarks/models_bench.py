@@ -81,6 +81,7 @@ def _m(name, args):
 def meta_step_flops(name, n_spk, args, phase):
     """FLOPs of one training step's forward + backward (no optimizer) on the meta device: no compute."""
     import torch.nn.functional as F
+
     from pats.models.base import gan_loss
     m = pm.build(name, preset="paper", n_speakers=n_spk, device="meta", **_m(name, args))
     m._rng = torch.Generator()
@@ -123,8 +124,8 @@ def bench(name, preset, args, peak):
         for ph in phases:
             key = ph or "train"
             m.train_step(b, phase=ph)  # warm-up
-            out[f"flops_step_{key}"] = flops_of(lambda: m.train_step(b, phase=ph))
-            out[f"s_step_{key}"] = timed(lambda: m.train_step(b, phase=ph), args.device, args.reps)
+            out[f"flops_step_{key}"] = flops_of(lambda ph=ph: m.train_step(b, phase=ph))
+            out[f"s_step_{key}"] = timed(lambda ph=ph: m.train_step(b, phase=ph), args.device, args.reps)
     for k in [k for k in out if k.startswith("s_step_")]:
         ph = k[len("s_step_"):]
         out[f"gflops_per_s_{ph}"] = out[f"flops_step_{ph}"] / out[k] / 1e9

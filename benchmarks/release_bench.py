@@ -48,8 +48,6 @@ sys.path.insert(0, str(HERE))
 from dataset_bench import vm_rss_mb  # noqa: E402  (one reader of /proc for both benchmarks)
 
 
-
-
 def make_release(folder: Path, files: int, real: Path) -> dict:
     """A release folder of `files` links to one real interval file; returns how it was made."""
     from pats.release import RELEASE_COLUMNS, timestamp
@@ -86,6 +84,7 @@ def make_release(folder: Path, files: int, real: Path) -> dict:
 def child(folder: str, mode: str) -> None:
     t = time.perf_counter()
     import pandas  # noqa: F401  (imports, torch and pandas included, before the first measurement)
+
     import pats.dataset  # noqa: F401
     import pats.release  # noqa: F401
     from pats.dataset import PATSDataset

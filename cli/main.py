@@ -12,7 +12,13 @@ import click
 
 from pats import __version__
 from pats.registry import (
-    EXPORT_LAYOUTS, GENERATORS, PRESET_SCALES, PROTOCOLS, SELECT_KEYS, SPEECH_SOURCES, SPLIT_METHODS,
+    EXPORT_LAYOUTS,
+    GENERATORS,
+    PRESET_SCALES,
+    PROTOCOLS,
+    SELECT_KEYS,
+    SPEECH_SOURCES,
+    SPLIT_METHODS,
 )
 from pats.suites import SUITES
 
@@ -233,7 +239,8 @@ def ingest(raw: str, out: str, jobs: int | None, executor: str, strict: bool, fp
     """
     from pats.executors import ExecutorError
     from pats.extract import Settings
-    from pats.ingest import IngestError, ingest as run
+    from pats.ingest import IngestError
+    from pats.ingest import ingest as run
     from pats.raw import RawCorpusError
 
     summary = _run("ingest", "intervals", run, (IngestError, RawCorpusError, ExecutorError), raw=raw, out=out,
@@ -275,7 +282,7 @@ def synth(out: str, speakers: int, minutes: float, seed: int, styles: str | None
     """
     from pathlib import Path
 
-    from pats.synth import Noise, STYLE_PRESETS, synthesize
+    from pats.synth import STYLE_PRESETS, Noise, synthesize
 
     target = Path(out)
     if target.exists() and any(target.iterdir()) and not force:
@@ -508,7 +515,7 @@ def bench(model_name: str, suite: str | None, models: str | None, corpus: str, s
     try:
         seed_list = tuple(int(x) for x in _items(seeds))
     except ValueError:
-        raise click.BadParameter(f"not a comma-separated list of integers: {seeds!r}", param_hint="--seeds")
+        raise click.BadParameter(f"not a comma-separated list of integers: {seeds!r}", param_hint="--seeds") from None
     if min(seed_list) < 0 or len(set(seed_list)) != len(seed_list):
         raise click.BadParameter(f"give distinct integers >= 0, not {seeds!r}", param_hint="--seeds")
     if suite is not None and models is not None:
@@ -613,7 +620,8 @@ def split(corpus: str, by: str, ratios: str, seed: int, list_file: str | None, s
       pats split corpus/ --by ratio --ratios 0.7,0.1 --seed 0
     """
     from pats.corpus import CorpusError
-    from pats.splits import SplitError, missing_splits, split as run
+    from pats.splits import SplitError, missing_splits
+    from pats.splits import split as run
 
     for option, needs in (("ratios", "ratio"), ("seed", "ratio"), ("list_file", "file")):
         if _given(option) and by != needs:

@@ -21,8 +21,7 @@ import soundfile as sf
 import soxr
 from numpy.lib.stride_tricks import sliding_window_view
 
-from .alignment import (HOP_400, HOP_512, N_FFT_400, N_FFT_512, SR_400, WIN_400,  # noqa: F401  (interface)
-                        frame_times_400, frame_times_512)
+from .alignment import HOP_400, HOP_512, N_FFT_400, N_FFT_512, SR_400, WIN_400, frame_times_400, frame_times_512  # noqa: F401  (interface)
 
 
 class AudioError(ValueError):

@@ -11,9 +11,9 @@ from typing import TYPE_CHECKING
 import h5py
 
 from . import __version__, shards
-from .shards import SPLITS
 from .corpus import split_digest
 from .rejects import CODES
+from .shards import SPLITS
 
 if TYPE_CHECKING:
     import pandas as pd

@@ -85,15 +85,27 @@ from torch.utils.data import DataLoader, Dataset, get_worker_info
 from torch.utils.data._utils.collate import default_collate
 
 from . import shards
-from .alignment import HOP_400, HOP_512, RATE_400
 from . import skeleton as sk
 from . import transforms as tf
+from .alignment import HOP_400, HOP_512, RATE_400
 from .samplers import BalancedBatchSampler, DistributedWindowSampler  # noqa: F401  (also importable from here)
-from .speakers import speaker_id
 from .selection import (  # noqa: F401  (open_source, resolve_speakers, available_speakers: importable from here too)
-    AUDIO_KEYS, DEFAULT_MODALITIES, FPS, FRAME_KEYS, INT_KEYS, _T_EPS, _check_modalities, _group, Selection, Source,
-    _splits, available_speakers, open_source, resolve_speakers,
+    _T_EPS,
+    AUDIO_KEYS,
+    DEFAULT_MODALITIES,
+    FPS,
+    FRAME_KEYS,
+    INT_KEYS,
+    Selection,
+    Source,
+    _check_modalities,
+    _group,
+    _splits,
+    available_speakers,
+    open_source,
+    resolve_speakers,
 )
+from .speakers import speaker_id
 
 if TYPE_CHECKING:  # pandas is imported when a dataset is built: `from pats import PATSDataset` stays light
     import pandas as pd

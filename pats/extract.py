@@ -1,8 +1,8 @@
 """Per-interval extraction: one interval's raw files (OpenPose JSON, audio, words) into aligned arrays."""
 from __future__ import annotations
 
-import zlib
 import os
+import zlib
 from dataclasses import asdict, dataclass, field
 from functools import lru_cache
 from pathlib import Path

@@ -15,17 +15,18 @@ from __future__ import annotations
 import json
 import os
 import time
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
-from typing import TYPE_CHECKING, Any, Callable, Iterable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from . import __version__, atomic, shards
-from .shards import SPLITS
 from .corpus import _TEXT_COLUMNS as _TEXT
 from .corpus import Corpus, split_digest
+from .shards import SPLITS
 
 if TYPE_CHECKING:
     import pandas as pd

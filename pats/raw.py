@@ -156,7 +156,7 @@ class RawCorpus:
             iid = rec["interval_id"].strip()
 
             def reject(code: str, reason: str, action: str = "row rejected", file: str = "") -> None:
-                rejects.append(Reject(row, iid, "interval", file, code, reason, action))
+                rejects.append(Reject(row, iid, "interval", file, code, reason, action))  # noqa: B023  (this row's)
 
             bad = next(((f, why) for f in ("interval_id", "speaker") if (why := unsafe(rec[f].strip()))), None)
             if bad:

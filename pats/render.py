@@ -23,17 +23,17 @@ import os
 import re
 import subprocess
 import tempfile
+from collections.abc import Iterator, Mapping, Sequence
 from functools import lru_cache
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Iterator, Mapping, Sequence, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import cv2
 import numpy as np
 import soundfile as sf
 
-from . import atomic
+from . import atomic, shards
 from . import pose as _pose
-from . import shards
 from . import skeleton as sk
 
 if TYPE_CHECKING:

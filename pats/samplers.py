@@ -28,8 +28,8 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Sized
-from typing import TYPE_CHECKING, Iterator
+from collections.abc import Iterator, Sized
+from typing import TYPE_CHECKING
 
 import numpy as np
 from torch.utils.data import Sampler

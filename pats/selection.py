@@ -210,7 +210,7 @@ class Selection:
         if self.splits is not None:
             rows = rows[rows["split"].astype(str).isin(self.splits)].reset_index(drop=True)
         parts = []
-        for style, (name, src, transform) in enumerate(self.resolved):
+        for style, (_name, src, transform) in enumerate(self.resolved):
             part = rows[rows["speaker"].astype(str) == src]
             parts.append(pd.DataFrame({
                 "src_id": part["interval_id"].astype(str).to_numpy(),

@@ -1,9 +1,9 @@
 """HDF5 shards: many intervals per file, written atomically, and the corpus manifest derived from them."""
 from __future__ import annotations
 
-import zlib
 import json
 import os
+import zlib
 from contextlib import nullcontext
 from pathlib import Path
 from typing import TYPE_CHECKING

@@ -10,9 +10,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from . import atomic
-from . import shards
-from .selection import DEFAULT_MODALITIES, FPS, FRAME_KEYS, INT_KEYS, _group, Selection, Source, _splits, open_source
+from . import atomic, shards
+from .selection import DEFAULT_MODALITIES, FPS, FRAME_KEYS, INT_KEYS, Selection, Source, _group, _splits, open_source
 
 
 class _Moments:

@@ -27,7 +27,7 @@ class Vocabulary:
         self._ids = {w: i for i, w in enumerate(self.words)}
 
     @classmethod
-    def build(cls, words: Iterable[str]) -> "Vocabulary":
+    def build(cls, words: Iterable[str]) -> Vocabulary:
         """A vocabulary of every normalised form in `words`."""
         return cls(normalise(w) for w in words)
 
@@ -47,7 +47,7 @@ class Vocabulary:
         Path(path).write_text("".join(w + "\n" for w in self.words), encoding="utf-8")
 
     @classmethod
-    def load(cls, path: str | os.PathLike) -> "Vocabulary":
+    def load(cls, path: str | os.PathLike) -> Vocabulary:
         """Read a vocabulary written by `save`."""
         lines = Path(path).read_text(encoding="utf-8").split("\n")[:-1]
         if lines[:2] != [PAD, UNK]:

@@ -5,11 +5,10 @@ from pathlib import Path
 
 import pytest
 
-from pats.ingest import ingest
-from pats.synth import synthesize
-
 import rawcorpus as rc
 from helpers import assert_valid
+from pats.ingest import ingest
+from pats.synth import synthesize
 
 SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 

@@ -8,7 +8,6 @@ import torch
 import pats.models as pm
 from pats.validate import validate
 
-
 #: the speakers of the bench_corpus fixture (conftest.py)
 BENCH_SPEAKERS = ["corden", "lec_cosmic"]
 

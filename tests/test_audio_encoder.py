@@ -8,10 +8,9 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 import pats.models as pm
+from helpers import TINY, make_batch, tiny
 from pats.models import checkpoint
 from pats.models.blocks import AudioEncoder
-
-from helpers import TINY, make_batch, tiny
 
 WIDTHS, OUT, N_MELS, T = (4, 8, 16), 16, 64, 64
 

@@ -10,11 +10,9 @@ import numpy as np
 import pytest
 import torch
 
-from pats.bench import (METRICS, STYLE_METRICS, TIMING_METRICS, TRANSFER_CONTROLS, TRIVIAL,
-                        run_bench)
-
 from helpers import BENCH_SPEAKERS as SPEAKERS
 from helpers import same_weights
+from pats.bench import METRICS, STYLE_METRICS, TIMING_METRICS, TRANSFER_CONTROLS, TRIVIAL, run_bench
 
 TINY = dict(speakers=SPEAKERS, preset="cpu", batch_size=8, eval_every=5, classifier_steps=20,
             model_settings={"scale": 0.0625}, classifier_settings={"scale": 0.0625}, permutations=9)
@@ -328,6 +326,7 @@ def test_oracle_windows_are_cut_and_normalised_like_the_dataset(bench_corpus, da
 
 def test_oracle_beats_the_mean_pose_on_a_coupled_corpus(ref20, data, truth):
     import h5py
+
     from pats.bench import read_truth
     _, res = ref20
     with h5py.File(truth, "r") as f:
@@ -347,6 +346,7 @@ def test_truth_without_oracle_is_refused_naming_the_file(data, truth, tmp_path):
     import shutil
 
     import h5py
+
     from pats.bench import read_truth
     old = tmp_path / "old_truth.h5"
     shutil.copy(truth, old)

@@ -8,7 +8,6 @@ from pathlib import Path
 from pats import openpose
 from pats.shards import read_shard_index
 
-
 BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "ingest_bench.py"
 
 

@@ -13,12 +13,12 @@ import pytest
 from click.testing import CliRunner
 
 import rawcorpus as rc
-from pats_cli.main import main
 from pats.card import PATS_BIBTEX, PATS_LICENSE, TOOLKIT_BIBTEX, dataset_card, size_category
 from pats.corpus import Corpus, split_digest
 from pats.ingest import ingest
 from pats.parquet import ParquetError, read_parquet_meta, write_parquet
 from pats.shards import KEYS, MANIFEST_COLUMNS
+from pats_cli.main import main
 
 needs_pyarrow = pytest.mark.skipif(importlib.util.find_spec("pyarrow") is None,
                                    reason="the parquet layout needs pyarrow (pip install 'pats[parquet]')")

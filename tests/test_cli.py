@@ -1,9 +1,8 @@
 import pytest
 from click.testing import CliRunner
 
-from pats_cli.main import main
-
 import rawcorpus as rc
+from pats_cli.main import main
 
 
 @pytest.mark.parametrize("command", [[], ["ingest"], ["info"], ["synth"], ["split"], ["import"], ["export"], ["bench"], ["render"], ["validate"]])

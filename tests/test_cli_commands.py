@@ -23,14 +23,14 @@ import h5py
 import numpy as np
 import pandas as pd
 import pytest
-import rawcorpus as rc
 import soundfile as sf
 from click.testing import CliRunner
-from pats_cli.main import main
 
+import rawcorpus as rc
 from pats import Corpus
 from pats.release import read_missing
 from pats.transcripts import read_words
+from pats_cli.main import main
 
 REPO = Path(__file__).resolve().parents[1]
 ENV = {"PATS_PROGRESS_SECONDS": "0"}  # no progress lines: stdout and stderr hold only what is checked

@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from pats_cli.main import _Bar, _TrainBar, main
 from pats.ingest import ingest
 from pats.release import write_release
 from pats.synth import synthesize
+from pats_cli.main import _Bar, _TrainBar, main
 
 
 @pytest.fixture(scope="module")

@@ -12,21 +12,18 @@ import pytest
 import torch
 from torch.utils.data import DataLoader
 
-import pats.dataset as pds
 import pats.stats as pstats
+from helpers import assert_valid
 from pats import Corpus
 from pats import skeleton as sk
 from pats import transforms as tf
 from pats.audio import frame_times_400
 from pats.dataset import PATSDataset, available_speakers
-from pats.stats import compute_stats
 from pats.ingest import ingest
 from pats.samplers import BalancedBatchSampler, DistributedWindowSampler
 from pats.speakers import PATS_SPEAKERS, speaker_id
+from pats.stats import compute_stats
 from pats.synth import synthesize
-
-from helpers import assert_valid
-
 
 # ------------------------------------------------------------------------------------------ sources
 
@@ -230,8 +227,9 @@ def test_strided_mode_reproduces_the_original_loaders_window_counts(pats109):
     # window_hop=5: pose steps 5 -> range(0, 45, 5) = 9; log_mel_400 step int(5*7)=35 -> range(0, 279, 35) = 8;
     # log_mel_512 step int(5*6)=30 -> range(0, 242, 30) = 9.   T=292: 46 pose starts; 400: ceil(1505/35) = 43;
     # 512: ceil(1298/30) = 44
-    counts = lambda mods: PATSDataset(pats109, ["noah"], modalities=mods, audio="strided", hop=5) \
-        .window_table().groupby("interval_id").size().to_dict()
+    def counts(mods):
+        return PATSDataset(pats109, ["noah"], modalities=mods, audio="strided", hop=5) \
+            .window_table().groupby("interval_id").size().to_dict()
     assert counts(("pose/normalize",)) == {"r109": 9, "r292": 46}
     assert counts(("pose/normalize", "audio/log_mel_400")) == {"r109": 8, "r292": 43}
     assert counts(("pose/normalize", "audio/log_mel_512")) == {"r109": 9, "r292": 44}
@@ -614,7 +612,7 @@ def test_workers_hand_over_the_same_batches_kept_or_not(synth):
     want = [d.batch(order[i:i + 32]) for i in range(0, len(order), 32)]
     loader = d.loader(batch_size=32, sampler=order, num_workers=2)
     assert loader.persistent_workers and loader.collate_fn is d.collate
-    for epoch in range(2):  # the second epoch reuses the workers and their shared memory
+    for _epoch in range(2):  # the second epoch reuses the workers and their shared memory
         streamed = []
         for got, ref in zip(loader, want):
             _same_batch(got, ref, d.modalities)

@@ -12,12 +12,11 @@ from pathlib import Path
 
 import pytest
 
+from helpers import BENCH_SPEAKERS as SPEAKERS
+from helpers import same_weights
 from pats.bench import run_bench
 from pats.dataset import PATSDataset
 from pats.samplers import BalancedBatchSampler
-
-from helpers import BENCH_SPEAKERS as SPEAKERS
-from helpers import same_weights
 
 REPO = Path(__file__).resolve().parents[1]
 BATCH, EVERY, FIRST, STEPS = 8, 6, 12, 18
@@ -60,6 +59,7 @@ def test_rank_shares_make_up_the_global_batch(bench_corpus):  # noqa: F811
 
 def test_ranks_draw_the_per_window_noise_one_process_draws():
     import torch
+
     from pats.models import build
 
     one = build("munit", preset="cpu", n_speakers=2, seed=0)

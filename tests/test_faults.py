@@ -13,14 +13,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import rawcorpus as rc
+from helpers import assert_valid, tree
 from pats import Corpus
 from pats.corpus import CorpusError
 from pats.ingest import ingest
 from pats.validate import validate
-
-import rawcorpus as rc
-from helpers import assert_valid
-from helpers import tree
 
 SHARD_SECONDS = 4.0  # two intervals a shard: 18 shards
 

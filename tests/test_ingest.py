@@ -3,12 +3,10 @@
 import numpy as np
 import pytest
 
+from helpers import assert_valid, tree
 from pats import Corpus
 from pats.corpus import CorpusError
 from pats.ingest import IngestError, ingest
-
-from helpers import assert_valid, tree
-
 
 EXPECTED = {  # row -> (code, action), for every bad row
     1: ("json_invalid", "frame dropped"),

@@ -8,12 +8,11 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from pats_cli.main import main
+from helpers import tree
 from pats import executors
 from pats.executors import ExecutorError, dask_address, dask_map
 from pats.ingest import ingest
-
-from helpers import tree
+from pats_cli.main import main
 
 NO_DASK = "dask.distributed is not installed (pip install 'pats[dask]')"
 

@@ -6,11 +6,9 @@ import time
 
 import h5py
 
-from pats.ingest import ingest
-
 import rawcorpus as rc
-from helpers import assert_valid
-from helpers import tree
+from helpers import assert_valid, tree
+from pats.ingest import ingest
 
 
 def test_kill_during_ingest_then_resume_equals_an_uninterrupted_run(tmp_path):

@@ -5,11 +5,10 @@ import shutil
 import numpy as np
 import pytest
 
+from helpers import assert_valid
 from pats import Corpus, alignment, transcripts
 from pats import skeleton as sk
 from pats.ingest import ingest
-
-from helpers import assert_valid
 
 TABLE = """interval_id,speaker,dataset,start_time,end_time,delta_time,video_fn,video_link
 a1,signer,train,2019-09-26 00:00:00.000000000,2019-09-26 00:00:03.500000000,3.5,du_wohn_wo.mp4,x

@@ -6,10 +6,10 @@ import pytest
 import torch
 
 import pats.models as pm
+from helpers import F_POSE, GAN_MODELS, TINY, T, make_batch, tiny
 from pats.models import checkpoint
 from pats.models.choices import CHOICES
 
-from helpers import F_POSE, GAN_MODELS, TINY, T, make_batch, tiny
 
 def calibrate_bn(m, b, n=30):
     """Train-mode forward passes so that BN running statistics match the activations (as after training)."""
@@ -105,7 +105,7 @@ def test_overfits_one_batch(name):
     key = "loss_rec" if name != "classifier" else "loss_ce"
     first = None
     last = []
-    for i in range(150):
+    for _ in range(150):
         logs = m.train_step(b, phase=phase)
         if key in logs:
             first = logs[key] if first is None else first
@@ -346,6 +346,7 @@ class _Source:
 
 def test_kmeans_priors_cached(tmp_path, monkeypatch):
     import numpy as np
+
     from pats.models import priors
     rng = np.random.default_rng(0)
     # two speakers, each holding still in one of two far-apart poses: 2 clusters must separate them
@@ -371,6 +372,7 @@ def test_kmeans_priors_cached(tmp_path, monkeypatch):
 
 def test_priors_features_and_model_hook():
     import numpy as np
+
     from pats.models import priors
     pose = np.zeros((1, 3, 96))
     pose[0, 1, 0] = 3.0
@@ -393,7 +395,7 @@ def test_munit_style_and_audio_change_output():
         m.train_step(b, phase="g")  # also fills the per-speaker style codes
     assert (m.speaker_counts[:3] > 0).all()
     a = b["audio/log_mel_400"]
-    y0 = _style_and_audio_matter(m, a)
+    _style_and_audio_matter(m, a)
     ys = m.generate(a, b["pose/normalize"].flip(0))  # transfer from another window's pose
     assert (ys - m.generate(a, b["pose/normalize"])).abs().max() > 1e-3 * ys.abs().max()
 
@@ -445,6 +447,7 @@ def test_trains_on_a_patsdataset_batch(audio):
     """End to end: PATSDataset items (drop_joints='mixstage') -> k-means labels -> train_step / generate."""
     import numpy as np
     from torch.utils.data import DataLoader
+
     from pats.dataset import PATSDataset
     from pats.models import priors
     rng = np.random.default_rng(0)
@@ -466,6 +469,7 @@ def test_trains_on_a_patsdataset_batch(audio):
 def test_released_kmeans_priors_give_the_official_mode_labels(shared_data):
     import h5py
     import numpy as np
+
     from pats import metrics as pmet
     from pats.models import priors
     files = sorted((shared_data / "pats" / "kmeans").glob("*.h5"))
@@ -497,6 +501,7 @@ def test_compute_priors_reads_a_released_cache_for_the_official_features(shared_
     import shutil
 
     import numpy as np
+
     from pats.models import priors
     (tmp_path / "kmeans").mkdir()
     shutil.copy(shared_data / "pats/kmeans/oliver.h5", tmp_path / "kmeans/oliver.h5")

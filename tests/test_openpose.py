@@ -153,10 +153,10 @@ def test_openpose_run_suffixes_under_a_broad_pattern_are_refused(tmp_path):
 
 def test_colliding_frame_numbers_reject_the_video_in_ingest(tmp_path):
     import rawcorpus as rc
+    from conftest import assert_valid
     from pats import Corpus
     from pats.extract import Settings
     from pats.ingest import ingest
-    from conftest import assert_valid
 
     raw = tmp_path / "raw"
     rc.video(raw, "runs", 2.0, words=False)

@@ -1,8 +1,7 @@
 import pytest
 
-from pats.raw import RawCorpus, RawCorpusError, parse_time, unsafe, video_key
-
 import rawcorpus as rc
+from pats.raw import RawCorpus, RawCorpusError, parse_time, unsafe, video_key
 
 
 @pytest.mark.parametrize("text,seconds", [

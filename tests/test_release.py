@@ -9,16 +9,24 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from helpers import assert_valid
 from pats import Corpus, shards
 from pats.corpus import CorpusError
 from pats.release import (
-    META, RELEASE_COLUMNS, Release, ReleaseError, UnsafePickleError, import_release, pickle_words, read_meta,
-    read_missing, timestamp, unpickle_words, write_release,
+    META,
+    RELEASE_COLUMNS,
+    Release,
+    ReleaseError,
+    UnsafePickleError,
+    import_release,
+    pickle_words,
+    read_meta,
+    read_missing,
+    timestamp,
+    unpickle_words,
+    write_release,
 )
-
 from pats.validate import validate
-
-from helpers import assert_valid
 
 REAL = "processed/noah/cmu0000033570.h5"
 IID = "cmu0000033570"

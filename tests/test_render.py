@@ -14,8 +14,7 @@ import pytest
 import soundfile as sf
 
 import rawcorpus as rc
-from pats import pose
-from pats import render
+from pats import pose, render
 from pats import skeleton as sk
 from pats.corpus import Corpus
 from pats.ingest import ingest

@@ -3,12 +3,11 @@ import shutil
 import pandas as pd
 import pytest
 
+import rawcorpus as rc
+from helpers import assert_valid
 from pats import Corpus
 from pats.ingest import ingest
 from pats.splits import SplitError, by_ratio, split
-
-import rawcorpus as rc
-from helpers import assert_valid
 
 
 @pytest.fixture(scope="module")

@@ -148,14 +148,14 @@ def test_interval_plan_like_pats():
     assert abs(durations.sum() - 40 * 60) < 5.0
     assert any(len(s.intervals) > 1 for s in specs)
     for s in specs:
-        for (a0, b0), (a1, _) in zip(s.intervals, s.intervals[1:]):
+        for (_a0, b0), (a1, _) in zip(s.intervals, s.intervals[1:]):
             assert a1 > b0  # gaps between intervals inside a video
         assert s.intervals[-1][1] < s.n_frames
 
 
 def test_audio_and_transcripts(corpus, truth):
     formats = set()
-    for name, g in _videos(truth):
+    for _name, g in _videos(truth):
         style = STYLE_PRESETS[g.attrs["speaker"]]
         info = sf.info(str(corpus / g.attrs["audio"]))
         assert info.samplerate == style.sample_rate
@@ -190,7 +190,7 @@ def test_audio_and_transcripts(corpus, truth):
 def test_syllables_are_loudness_peaks(truth):
     from scipy.signal import find_peaks
 
-    for name, g in list(_videos(truth))[:4]:
+    for _name, g in list(_videos(truth))[:4]:
         env = g["loudness"][()]
         peaks, _ = find_peaks(env, prominence=0.03)
         nuclei = g["syllables"][()][:, 1]
@@ -274,7 +274,7 @@ def test_truth_file_contents(corpus, truth):
     assert json.loads(truth.attrs["joint_names"]) == list(sk.JOINTS)
     for spk in DEFAULT_SPEAKERS[:SPEAKERS]:
         assert truth["speakers"][spk].attrs["lag_s"] == STYLE_PRESETS[spk].lag_s
-    for name, g in _videos(truth):
+    for _name, g in _videos(truth):
         assert g["pose"].shape == (g.attrs["n_frames"], sk.N_JOINTS, 2)
         assert g["loudness"].attrs["rate"] == 100.0
         st = g["strokes"]
@@ -446,7 +446,7 @@ def test_faults_table_refers_to_real_rows_and_files(corpus):
     by_code = {f["code"]: f for f in faults}
     with pytest.raises(ValueError):
         json.loads((corpus / by_code["json_invalid"]["file"]).read_text())
-    with pytest.raises(Exception):
+    with pytest.raises(sf.LibsndfileError):
         sf.info(str(corpus / by_code["audio_undecodable"]["file"]))
     dup = by_code["duplicate_id"]
     assert [r["interval_id"] for r in rows].count(dup["interval_id"]) == 2

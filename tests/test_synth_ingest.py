@@ -6,12 +6,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from helpers import assert_valid
 from pats import Corpus
 from pats import skeleton as sk
 from pats.ingest import ingest
 from pats.synth import synthesize
-
-from helpers import assert_valid
 
 
 @pytest.fixture(scope="module")

@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from pats.transcripts import NON_WORDS, TranscriptError, Words, read_words
-
 from wordfiles import tiers_with_silence, write_csv, write_gentle, write_long_textgrid, write_short_textgrid
 
 

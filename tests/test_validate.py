@@ -6,11 +6,10 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-from pats_cli.main import main
+import rawcorpus as rc
 from pats.ingest import ingest
 from pats.validate import validate
-
-import rawcorpus as rc
+from pats_cli.main import main
 
 
 @pytest.fixture(scope="module")

@@ -11,13 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import rawcorpus as rc
+from helpers import assert_valid
 from pats import Corpus, transcripts
 from pats.ingest import ingest
 from pats.rejects import ACTIONS, CODES
 from pats.transcripts import TranscriptError, read_words
-
-import rawcorpus as rc
-from helpers import assert_valid
 from wordfiles import write_long_textgrid, write_short_textgrid
 
 Tier = tuple[str, str, list]

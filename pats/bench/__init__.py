@@ -83,25 +83,76 @@ Outputs: ``out/results.json`` (``schema`` = :data:`SCHEMA`, ``config``, ``proven
 
 from __future__ import annotations
 
-from .core import (  # noqa: F401
-    AUDIO, CONTROLS, CONTROL_DOC, DEV_ORDER_SEED, EXPRESSIVE_METRICS, HIGHER_IS_BETTER, METRICS, MOTION_METRICS,
-    MOTION_VIEW, POSE, PROTOCOL_SETTINGS, REFERENCES, SCHEMA, SELECT_NAMES, SINGLE_SPEAKER, STYLE_METRICS,
-    TIMING_METRICS, TIMING_TOL, TRANSFER_CONTROLS, TRIVIAL, _Data, _KEEP, _Scorer, _intervals, _labels,
-    _metrics, _protocol, _protocol_message, _runs, _score_all, _stack, _to104, normalize_pose, score,
-    sha256_file, transfer_pairs,
-)
-from .truth import _check_truth_file, _oracle_pose, read_truth, windows_from_intervals  # noqa: F401
-from .controls import PERMUTATIONS, _cycle, _pooled_pck, audio_null, derangement, shuffled_audio_donors  # noqa: F401
-from .training import (  # noqa: F401
-    _better, _dev_calls, _dev_score, _generate, _load_state, _optimizers, _save_state, _seed_step, _true_sign,
-    dev_history, train_run,
-)
 from .classifier import _transfer, _transfer_controls, _transfer_scores, _view, pooled_transfer, train_classifier  # noqa: F401
-from .run import (  # noqa: F401
-    GridProgress, _check_model, _check_protocol, _check_seeds, _nan_to_none, _references, _summarise,
-    check_device, corpus_speakers, device_choices, run_bench, run_suite, suite_steps,
+from .controls import PERMUTATIONS, _cycle, _pooled_pck, audio_null, derangement, shuffled_audio_donors  # noqa: F401
+from .core import (  # noqa: F401
+    _KEEP,
+    AUDIO,
+    CONTROL_DOC,
+    CONTROLS,
+    DEV_ORDER_SEED,
+    EXPRESSIVE_METRICS,
+    HIGHER_IS_BETTER,
+    METRICS,
+    MOTION_METRICS,
+    MOTION_VIEW,
+    POSE,
+    PROTOCOL_SETTINGS,
+    REFERENCES,
+    SCHEMA,
+    SELECT_NAMES,
+    SINGLE_SPEAKER,
+    STYLE_METRICS,
+    TIMING_METRICS,
+    TIMING_TOL,
+    TRANSFER_CONTROLS,
+    TRIVIAL,
+    _Data,
+    _intervals,
+    _labels,
+    _metrics,
+    _protocol,
+    _protocol_message,
+    _runs,
+    _score_all,
+    _Scorer,
+    _stack,
+    _to104,
+    normalize_pose,
+    score,
+    sha256_file,
+    transfer_pairs,
 )
 from .pictures import read_results, render_run  # noqa: F401
+from .run import (  # noqa: F401
+    GridProgress,
+    _check_model,
+    _check_protocol,
+    _check_seeds,
+    _nan_to_none,
+    _references,
+    _summarise,
+    check_device,
+    corpus_speakers,
+    device_choices,
+    run_bench,
+    run_suite,
+    suite_steps,
+)
+from .training import (  # noqa: F401
+    _better,
+    _dev_calls,
+    _dev_score,
+    _generate,
+    _load_state,
+    _optimizers,
+    _save_state,
+    _seed_step,
+    _true_sign,
+    dev_history,
+    train_run,
+)
+from .truth import _check_truth_file, _oracle_pose, read_truth, windows_from_intervals  # noqa: F401
 
 __all__ = ["run_bench", "run_suite", "suite_steps", "GridProgress", "corpus_speakers", "check_device",
            "device_choices", "dev_history", "read_results", "render_run", "SELECT_NAMES", "HIGHER_IS_BETTER", "score", "train_classifier", "train_run",

@@ -1,7 +1,6 @@
 """The controls that use the model: shuffled audio and the permutation test of audio use."""
 from __future__ import annotations
 
-
 from collections.abc import Callable, Hashable, Iterable, Mapping
 from typing import TYPE_CHECKING, Any
 

@@ -12,9 +12,9 @@ import numpy as np
 import torch
 
 from .. import metrics as pm
+from .. import skeleton as sk
 from .. import tables
 from ..registry import PROTOCOLS
-from .. import skeleton as sk
 
 if TYPE_CHECKING:
     import numpy.typing as npt

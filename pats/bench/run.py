@@ -14,20 +14,32 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
-from .. import __version__
+from .. import __version__, distributed, tables
 from .. import metrics as pm
-from .. import distributed
-from .. import tables
 from ..names import safe_component
 from ..registry import GENERATORS, SELECT_KEYS
-from .core import (
-    AUDIO, CONTROLS, CONTROL_DOC, MOTION_VIEW, POSE, PROTOCOL_SETTINGS, SCHEMA, SINGLE_SPEAKER, TIMING_TOL,
-    TRANSFER_CONTROLS, TRIVIAL, _Data, _Scorer, _protocol, _protocol_message, sha256_file,
-)
-from .truth import _check_truth_file, read_truth
-from .controls import PERMUTATIONS, audio_null, shuffled_audio_donors
-from .training import _generate, train_run
 from .classifier import _transfer, _transfer_controls, train_classifier
+from .controls import PERMUTATIONS, audio_null, shuffled_audio_donors
+from .core import (
+    AUDIO,
+    CONTROL_DOC,
+    CONTROLS,
+    MOTION_VIEW,
+    POSE,
+    PROTOCOL_SETTINGS,
+    SCHEMA,
+    SINGLE_SPEAKER,
+    TIMING_TOL,
+    TRANSFER_CONTROLS,
+    TRIVIAL,
+    _Data,
+    _protocol,
+    _protocol_message,
+    _Scorer,
+    sha256_file,
+)
+from .training import _generate, train_run
+from .truth import _check_truth_file, read_truth
 
 if TYPE_CHECKING:
     from ..corpus import Corpus
@@ -98,9 +110,9 @@ def run_bench(corpus: Corpus | str | os.PathLike, model: str = "mixstage", speak
     one of :data:`SELECT_KEYS`, default the protocol's (``l1``; ``spatialNorm``, the only one the official
     protocol takes). Returns the results dict; under torchrun (:mod:`pats.distributed`) rank 0 evaluates and
     writes, the other ranks only train and return ``{}``."""
+    from .. import shards
     from ..corpus import Corpus, split_digest
     from ..models import build
-    from .. import shards
     t_start = time.perf_counter()
     # every argument is checked before anything is written into out
     check_device(device)
@@ -175,7 +187,7 @@ def run_bench(corpus: Corpus | str | os.PathLike, model: str = "mixstage", speak
             bests: dict[str, tuple[Model, Callable[[torch.Tensor], torch.Tensor]]] = {}
             sel: dict[str, dict] = {}
             for spk in speakers:
-                def mk(spk: str = spk) -> Model:
+                def mk(spk: str = spk, seed: int = seed) -> Model:
                     return build(model, preset=preset, n_speakers=1, seed=seed, device=dev, **model_settings)
                 best, info, style_of = train_run(mk, data, [spk], sdir / f"{model}_{spk}", seed, steps,
                                                  eval_every, dev, select, progress, f"{model}_{spk}")
@@ -191,7 +203,7 @@ def run_bench(corpus: Corpus | str | os.PathLike, model: str = "mixstage", speak
                         pred[m] = _generate(best, audio[m], style_of(test["style"][m]), sizes=data.calls("test", m))
                 return pred
         else:
-            def mk() -> Model:
+            def mk(seed: int = seed) -> Model:
                 return build(model, preset=preset, n_speakers=len(speakers), seed=seed, device=dev,
                              **model_settings)
             best, sel, style_of = train_run(mk, data, speakers, sdir / model, seed, steps, eval_every, dev,

@@ -11,11 +11,17 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
-from .. import atomic
+from .. import atomic, distributed
 from .. import metrics as pm
-from .. import distributed
 from .core import (
-    AUDIO, DEV_ORDER_SEED, HIGHER_IS_BETTER, POSE, SELECT_NAMES, _protocol_message, _stack, _to104,
+    AUDIO,
+    DEV_ORDER_SEED,
+    HIGHER_IS_BETTER,
+    POSE,
+    SELECT_NAMES,
+    _protocol_message,
+    _stack,
+    _to104,
 )
 
 if TYPE_CHECKING:

@@ -8,8 +8,15 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from .base import GANModel, default_n_frames, style_ids
-from .blocks import (AudioEncoder, ClusterClassifier, PatchDiscriminator, PoseEncoder, PoseStyleEncoder,
-                     SubGenerators, UNet1D)
+from .blocks import (
+    AudioEncoder,
+    ClusterClassifier,
+    PatchDiscriminator,
+    PoseEncoder,
+    PoseStyleEncoder,
+    SubGenerators,
+    UNet1D,
+)
 from .config import CMixGANConfig, MixStAGEConfig, StAGEConfig
 
 

@@ -30,18 +30,38 @@ included, without PyTables.
 """
 from __future__ import annotations
 
-from .textmeta import (  # noqa: F401  (re-exported)
-    META, TextMetaError, UnsafePickleError, pickle_words, pytables_group, read_meta, unpickle_words, write_meta,
-)
+from .export import ExportSummary, export_rows, timestamp, write_release
+from .importing import import_release
 from .layout import (  # noqa: F401
-    ARRAY_KEYS, IMPORT_PARAMS, IMPORT_PARAMS_FLOAT32, MISSING_FILE, MISSING_KEY, OPTIONAL_KEYS, PROCESSED,
-    RELEASE_COLUMNS, RELEASE_DTYPES, RELEASE_KEYS, RELEASE_TABLE, ReleaseError, SPLITS, TIMESTAMP_DATE,
-    TRANSFORMS_TABLE, default_index_dir, read_missing,
+    ARRAY_KEYS,
+    IMPORT_PARAMS,
+    IMPORT_PARAMS_FLOAT32,
+    MISSING_FILE,
+    MISSING_KEY,
+    OPTIONAL_KEYS,
+    PROCESSED,
+    RELEASE_COLUMNS,
+    RELEASE_DTYPES,
+    RELEASE_KEYS,
+    RELEASE_TABLE,
+    SPLITS,
+    TIMESTAMP_DATE,
+    TRANSFORMS_TABLE,
+    ReleaseError,
+    default_index_dir,
+    read_missing,
 )
 from .read import Release
-from .importing import import_release
-from .export import ExportSummary, export_rows, timestamp, write_release
-
+from .textmeta import (  # noqa: F401  (re-exported)
+    META,
+    TextMetaError,
+    UnsafePickleError,
+    pickle_words,
+    pytables_group,
+    read_meta,
+    unpickle_words,
+    write_meta,
+)
 
 __all__ = [
     "Release", "ReleaseError", "UnsafePickleError", "ExportSummary", "import_release", "write_release",

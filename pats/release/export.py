@@ -13,14 +13,25 @@ import pandas as pd
 
 from .. import atomic, shards
 from ..corpus import Corpus
-from .textmeta import META, pytables_group, write_meta
 from ..names import UnsafeNameError, safe_component
 from ..raw import format_time, parse_time
 from .layout import (
-    MISSING_FILE, MISSING_KEY, OPTIONAL_KEYS, PROCESSED, RELEASE_COLUMNS, RELEASE_DTYPES, RELEASE_KEYS,
-    RELEASE_TABLE, ReleaseError, SPLITS, TIMESTAMP_DATE, TRANSFORMS_TABLE, _speaker_filter,
+    MISSING_FILE,
+    MISSING_KEY,
+    OPTIONAL_KEYS,
+    PROCESSED,
+    RELEASE_COLUMNS,
+    RELEASE_DTYPES,
+    RELEASE_KEYS,
+    RELEASE_TABLE,
+    SPLITS,
+    TIMESTAMP_DATE,
+    TRANSFORMS_TABLE,
+    ReleaseError,
+    _speaker_filter,
 )
 from .read import Release
+from .textmeta import META, pytables_group, write_meta
 
 # --------------------------------------------------------------------------------------------------------
 # Export: a corpus (or a release) in the released layout.

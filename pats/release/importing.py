@@ -55,7 +55,7 @@ def _as_released(release: Release, interval_id: str) -> dict:
 
 def import_release(pats_dir: str | os.PathLike, out: str | os.PathLike,
                    speakers: str | Iterable[str] | None = None,
-                   progress: Callable[[int, int], None] | None = None, float32: bool = False) -> "Summary":
+                   progress: Callable[[int, int], None] | None = None, float32: bool = False) -> Summary:
     """A PATS release (or some of its speakers; None or "all" = every speaker of its tables) into a corpus.
 
     Writes `out` in the corpus layout of DATASET.md: `shards/NNNNN.h5` (one speaker per shard, in (video,

@@ -15,7 +15,6 @@ from ..raw import COLUMNS
 from ..shards import SPLITS  # noqa: F401  (the splits the original loader knows; re-exported)
 from .textmeta import META
 
-
 RELEASE_TABLE = "cmu_intervals_df.csv"
 TRANSFORMS_TABLE = "cmu_intervals_df_transforms.csv"
 MISSING_FILE = "missing_intervals.h5"

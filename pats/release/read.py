@@ -19,17 +19,33 @@ import pandas as pd
 from .. import atomic, shards
 from ..alignment import FPS
 from ..corpus import IntervalSource
-from .textmeta import META, TextMetaError, read_meta
 from ..names import unsafe
 from ..raw import parse_time
 from ..rejects import Reject
 from ..rejects import table as rejects_table
 from ..vocab import Vocabulary
 from .layout import (
-    ARRAY_KEYS, IMPORT_PARAMS, MISSING_FILE, OPTIONAL_KEYS, PROCESSED, RELEASE_DTYPES, RELEASE_KEYS,
-    RELEASE_TABLE, ReleaseError, TRANSFORMS_TABLE, _BadFrames, _INDEX_VERSION, _OPEN_FDS, _OPEN_FILES,
-    _WORD_TABLES, _read_table, _speaker_filter, default_index_dir, read_missing,
+    _INDEX_VERSION,
+    _OPEN_FDS,
+    _OPEN_FILES,
+    _WORD_TABLES,
+    ARRAY_KEYS,
+    IMPORT_PARAMS,
+    MISSING_FILE,
+    OPTIONAL_KEYS,
+    PROCESSED,
+    RELEASE_DTYPES,
+    RELEASE_KEYS,
+    RELEASE_TABLE,
+    TRANSFORMS_TABLE,
+    ReleaseError,
+    _BadFrames,
+    _read_table,
+    _speaker_filter,
+    default_index_dir,
+    read_missing,
 )
+from .textmeta import META, TextMetaError, read_meta
 
 if TYPE_CHECKING:
     from numpy.typing import DTypeLike
@@ -204,7 +220,7 @@ class _Index:
         self.changed = False
 
     @classmethod
-    def load(cls, path: Path | None) -> "_Index":
+    def load(cls, path: Path | None) -> _Index:
         if path is None or not path.is_file():
             return cls()
         try:
@@ -426,7 +442,7 @@ class Release(IntervalSource):
         for i, (row, iid, speaker, t0, t1, delta) in enumerate(zip(rows.tolist(), *columns)):
 
             def reject(code: str, reason: str, action: str = "interval rejected", file: str = "") -> None:
-                rejects.append(Reject(row, iid, "interval", file, code, reason, action))
+                rejects.append(Reject(row, iid, "interval", file, code, reason, action))  # noqa: B023  (this row's)
 
             if speaker not in speaker_ok:
                 speaker_ok[speaker] = unsafe(speaker)

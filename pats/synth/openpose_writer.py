@@ -40,12 +40,12 @@ class Noise:
     confidence_spread: float = 1.0
 
     @classmethod
-    def none(cls) -> "Noise":
+    def none(cls) -> Noise:
         """No noise at all: the JSON holds the clean pose (to 6 significant digits), every PATS joint detected."""
         return cls(**{k: 0.0 for k in asdict(cls())})
 
     @classmethod
-    def heavy(cls) -> "Noise":
+    def heavy(cls) -> Noise:
         """Several times the default amounts, for robustness tests."""
         d = cls()
         return replace(d, body_jitter_px=3.0, hand_jitter_px=5.0, joint_drop=0.04, hand_missing=0.2,
@@ -167,7 +167,7 @@ def observe(track: GestureTrack, noise: Noise, rng: np.random.Generator, face_mo
     if face_mode == "zeros":
         assert face is not None  # made for every face_mode but "off"
         face[:] = 0.0
-    for k, side in enumerate(("R", "L")):
+    for side in ("R", "L"):
         h = hands[side]
         if not noise.is_none():
             missing = _bursts(rng, n, 1, noise.hand_missing, noise.hand_burst_frames)[:, 0]
@@ -201,7 +201,6 @@ def _second_person(body: np.ndarray, hands: dict[str, np.ndarray], face: np.ndar
                    frame_size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray]:
     """Someone else in the frame: a smaller, dimmer copy of the speaker on the other side, nearly still."""
     W, H = frame_size
-    n = body.shape[0]
     neck_op = sk.OPENPOSE_BODY["BODY_25"][sk.NECK]
     neck = body[:, neck_op, :2].copy()
     nx = float(np.median(neck[:, 0][neck[:, 0] > 0])) if (neck[:, 0] > 0).any() else W / 2

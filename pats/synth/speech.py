@@ -123,7 +123,7 @@ def _q(t: float) -> float:
 def _phones_of(word: Word, syl_times: list[tuple[float, float]]) -> list[tuple[str, float]]:
     """Made-up phones: per syllable an onset consonant cluster and the vowel, with durations on the grid."""
     out: list[tuple[str, float]] = []
-    for k, (syl, (a, b)) in enumerate(zip(word.syllables, syl_times)):
+    for syl, (a, b) in zip(word.syllables, syl_times):
         v = next((i for i, ch in enumerate(syl) if ch in "aeiouy"), 0)
         onset, nucleus = syl[:v], syl[v:]
         dur = round(b - a, 6)

@@ -30,7 +30,7 @@ def _tier_intervals(words: Words, duration: float) -> list[tuple[float, float, s
 
 def _phone_intervals(words: Words, phones: Phones, duration: float) -> list[tuple[float, float, str]]:
     items = []
-    for (w, a, b), ph in zip(words, phones):
+    for (_w, a, b), ph in zip(words, phones):
         t = a
         for k, (p, d) in enumerate(ph):
             e = b if k == len(ph) - 1 else round(t + d, 6)
