@@ -6,6 +6,7 @@ Synthesises and ingests a corpus (default: the `pats synth` defaults) into a tem
 and the real files of ../shared/data (the noah interval, muvar/oliver.h5) with `pats.synth.calibration`,
 prints the markdown table and writes benchmarks/results/calibration.json.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -40,7 +41,9 @@ def main() -> None:
         raw, out = Path(tmp) / "raw", Path(tmp) / "corpus"
         synthesize(raw, speakers=args.speakers, minutes=args.minutes, seed=args.seed, coupling=args.coupling)
         oliver_raw, oliver_out = Path(tmp) / "oliver_raw", Path(tmp) / "oliver"
-        synthesize(oliver_raw, styles=["oliver"], minutes=max(6.0, args.minutes * 0.6), seed=args.seed, coupling=args.coupling)
+        synthesize(
+            oliver_raw, styles=["oliver"], minutes=max(6.0, args.minutes * 0.6), seed=args.seed, coupling=args.coupling
+        )
         ingest(raw, out, jobs=2)
         ingest(oliver_raw, oliver_out, jobs=2)
         per = cal.corpus_intervals(out)
@@ -51,23 +54,47 @@ def main() -> None:
         pairs = [(c.read(i, "pose/normalize"), c.read(i, "audio/log_mel_400")) for i in m["interval_id"]]
         per_speaker_pck = {s: float(np.median(cal.window_mean_pck(v))) for s, v in per.items()}
     real = cal.motion_statistics([real_pose])
-    real["window_mean_pck_hop1"] = [float(x) for x in np.percentile(cal.window_mean_pck([real_pose], hop=1), [0, 50, 100])]
-    corr = {"real": [cal.loudness_speed_correlation([(real_pose, real_mel)], lag) for lag in range(4)],
-            "generated": [cal.loudness_speed_correlation(pairs, lag) for lag in range(4)]}
+    real["window_mean_pck_hop1"] = [
+        float(x) for x in np.percentile(cal.window_mean_pck([real_pose], hop=1), [0, 50, 100])
+    ]
+    corr = {
+        "real": [cal.loudness_speed_correlation([(real_pose, real_mel)], lag) for lag in range(4)],
+        "generated": [cal.loudness_speed_correlation(pairs, lag) for lag in range(4)],
+    }
     oliver_real = cal.muvar_std(SHARED / "pats/muvar/oliver.h5")
     rows = cal.calibration_rows(real, gen, oliver_real, gen_oliver["joint_std"])
-    rows.insert(1, ("… per 64-frame window at hop 1 (real) / median per speaker (generated)",
-                    " / ".join(f"{x:.2f}" for x in real["window_mean_pck_hop1"]),
-                    ", ".join(f"{s} {v:.2f}" for s, v in per_speaker_pck.items())))
-    rows.append(("loudness vs summed wrist speed, Pearson r at lag 0 / 1 / 2 / 3 frames",
-                 " / ".join(f"{x:.2f}" for x in corr["real"]), " / ".join(f"{x:.2f}" for x in corr["generated"])))
+    rows.insert(
+        1,
+        (
+            "… per 64-frame window at hop 1 (real) / median per speaker (generated)",
+            " / ".join(f"{x:.2f}" for x in real["window_mean_pck_hop1"]),
+            ", ".join(f"{s} {v:.2f}" for s, v in per_speaker_pck.items()),
+        ),
+    )
+    rows.append(
+        (
+            "loudness vs summed wrist speed, Pearson r at lag 0 / 1 / 2 / 3 frames",
+            " / ".join(f"{x:.2f}" for x in corr["real"]),
+            " / ".join(f"{x:.2f}" for x in corr["generated"]),
+        )
+    )
     print("| statistic | real PATS | generated |\n|---|---|---|")
     for name, a, b in rows:
         print(f"| {name} | {a} | {b} |")
-    Path(args.out).write_text(json.dumps({"args": vars(args), "real": real, "generated": gen,
-                                          "generated_oliver": gen_oliver, "oliver_real_std": oliver_real,
-                                          "per_speaker_window_mean_pck": per_speaker_pck,
-                                          "loudness_speed_correlation": corr}, indent=1))
+    Path(args.out).write_text(
+        json.dumps(
+            {
+                "args": vars(args),
+                "real": real,
+                "generated": gen,
+                "generated_oliver": gen_oliver,
+                "oliver_real_std": oliver_real,
+                "per_speaker_window_mean_pck": per_speaker_pck,
+                "loudness_speed_correlation": corr,
+            },
+            indent=1,
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -15,6 +15,7 @@ one-sided permutation test); on coupling 1 the share that uses the audio and bea
 p < 0.01, is its power. Writes
 `benchmarks/results/calibration_runs.json` and prints the markdown of benchmarks/RESULTS.md.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -45,8 +46,20 @@ def corpus(work: Path, coupling: float, speakers: str, minutes: float, seed: int
     """Synthesise, ingest and split one corpus (skipped when it exists)."""
     raw, out = work / f"c{coupling:g}" / "raw", work / f"c{coupling:g}" / "corpus"
     if not (out / "manifest.csv").is_file():
-        sh(PATS, "synth", str(raw), "--styles", speakers, "--minutes", str(minutes), "--seed", str(seed),
-           "--coupling", str(coupling), "--force")
+        sh(
+            PATS,
+            "synth",
+            str(raw),
+            "--styles",
+            speakers,
+            "--minutes",
+            str(minutes),
+            "--seed",
+            str(seed),
+            "--coupling",
+            str(coupling),
+            "--force",
+        )
         sh(PATS, "ingest", str(raw), str(out), "--jobs", "2")
         sh(PATS, "split", str(out), "--by", "predefined")
     return raw, out
@@ -57,6 +70,7 @@ def cells(results: dict, model: str, speakers: list[str]) -> list[dict]:
     (``permutation``) and by the interval bootstrap against the one scored shuffled-audio control
     (``shuffled_audio``), and the model against the mean pose and the oracle (bootstrap)."""
     from pats import tables
+
     runs = results["runs"]
     out = []
     for seed_key in runs[model]:
@@ -87,11 +101,13 @@ def summary_rows(results: dict, model: str) -> dict:
         if ref in s:
             row[ref] = s[ref]["pooled"]["pck"]
     for k in ("f1_macro", "diversity_within", "beat_consistency", "timing_f1"):
-        row[k] = {name: s[name]["pooled"].get(k) for name in (model, "shuffled_audio", "mean_pose", "oracle")
-                  if name in s}
+        row[k] = {
+            name: s[name]["pooled"].get(k) for name in (model, "shuffled_audio", "mean_pose", "oracle") if name in s
+        }
     if s[model].get("transfer"):
-        row["transfer"] = {name: s[name].get("transfer") for name in (model, "target_mean_pose",
-                                                                      "target_random_window") if name in s}
+        row["transfer"] = {
+            name: s[name].get("transfer") for name in (model, "target_mean_pose", "target_random_window") if name in s
+        }
     return row
 
 
@@ -115,13 +131,45 @@ def main() -> None:
     for c, (raw, out) in corpora.items():
         for m in args.models.split(","):
             run = work / f"c{c:g}" / "runs" / m
-            jobs.append((c, m, run, [PATS, "bench", "--model", m, "--corpus", str(out), "--speakers", args.speakers,
-                                     "--preset", "cpu", "--seeds", args.seeds, "--steps", str(args.steps),
-                                     "--lr", "1e-3", "--select", "pck", "--eval-every", str(max(1, args.steps // 6)),
-                                     "--truth", str(raw / "truth" / "truth.h5"), "--out", str(run)]))
+            jobs.append(
+                (
+                    c,
+                    m,
+                    run,
+                    [
+                        PATS,
+                        "bench",
+                        "--model",
+                        m,
+                        "--corpus",
+                        str(out),
+                        "--speakers",
+                        args.speakers,
+                        "--preset",
+                        "cpu",
+                        "--seeds",
+                        args.seeds,
+                        "--steps",
+                        str(args.steps),
+                        "--lr",
+                        "1e-3",
+                        "--select",
+                        "pck",
+                        "--eval-every",
+                        str(max(1, args.steps // 6)),
+                        "--truth",
+                        str(raw / "truth" / "truth.h5"),
+                        "--out",
+                        str(run),
+                    ],
+                )
+            )
     with ThreadPoolExecutor(args.jobs) as ex:
-        list(ex.map(lambda j: (j[2].mkdir(parents=True, exist_ok=True),
-                               sh(*j[3], log=j[2].parent / f"{j[1]}.log")), jobs))
+        list(
+            ex.map(
+                lambda j: (j[2].mkdir(parents=True, exist_ok=True), sh(*j[3], log=j[2].parent / f"{j[1]}.log")), jobs
+            )
+        )
     wall = time.perf_counter() - t0
     speakers = args.speakers.split(",")
     report: dict = {"args": vars(args), "corpus_seconds": t_corpus, "wall_seconds": wall, "corpora": {}}
@@ -133,19 +181,30 @@ def main() -> None:
                 rows += cells(res, m, speakers)
                 summaries.append(summary_rows(res, m))
         n = len(rows)
-        both = [r for r in rows if "permutation" in r and r["permutation"]["diff"] > 0
-                and r["permutation"]["p"] < 0.01 and r["mean_pose"]["diff"] > 0 and r["mean_pose"]["p"] < 0.01]
+        both = [
+            r
+            for r in rows
+            if "permutation" in r
+            and r["permutation"]["diff"] > 0
+            and r["permutation"]["p"] < 0.01
+            and r["mean_pose"]["diff"] > 0
+            and r["mean_pose"]["p"] < 0.01
+        ]
         perm05 = _count(rows, "permutation", 0.05)
         boot05 = _count(rows, "shuffled_audio", 0.05)
         boot_two_sided = sum(r["shuffled_audio"]["p"] < 0.05 for r in rows)
         report["corpora"][f"{c:g}"] = {
-            "summaries": summaries, "cells": rows, "n_cells": n,
+            "summaries": summaries,
+            "cells": rows,
+            "n_cells": n,
             # the permutation p is one-sided (model better on its matched audio): chance is 0.05 of the cells
-            "permutation_p05": perm05, "permutation_p05_chance": 0.05 * n,
+            "permutation_p05": perm05,
+            "permutation_p05_chance": 0.05 * n,
             "permutation_p05_p_by_chance": float(binom.sf(perm05 - 1, n, 0.05)) if n else None,
             "permutation_p01": _count(rows, "permutation", 0.01),
             # the bootstrap p is two-sided: a cell better at p < 0.05 happens by chance in 0.025 of them
-            "bootstrap_better_p05": boot05, "bootstrap_better_p05_chance": 0.025 * n,
+            "bootstrap_better_p05": boot05,
+            "bootstrap_better_p05_chance": 0.025 * n,
             "bootstrap_better_p05_p_by_chance": float(binom.sf(boot05 - 1, n, 0.025)) if n else None,
             "bootstrap_two_sided_p05": boot_two_sided,
             "uses_audio_and_beats_mean_pose_p01": len(both),
@@ -154,35 +213,50 @@ def main() -> None:
     Path(args.out).write_text(json.dumps(report, indent=1))
     for c, r in report["corpora"].items():
         print(f"\n### coupling {c}: {r['n_cells']} cells (model x seed x speaker or pooled)\n")
-        print(f"- uses the audio, permutation test, p < 0.05: {r['permutation_p05']} cells (chance "
-              f"{r['permutation_p05_chance']:.2f}; P(>= that many by chance) = {r['permutation_p05_p_by_chance']:.3f}); "
-              f"p < 0.01: {r['permutation_p01']}")
-        print(f"- better than the one shuffled-audio control, interval bootstrap, p < 0.05: {r['bootstrap_better_p05']} "
-              f"(chance {r['bootstrap_better_p05_chance']:.2f}; P = {r['bootstrap_better_p05_p_by_chance']:.3f}); "
-              f"different in either direction: {r['bootstrap_two_sided_p05']}")
-        print(f"- uses the audio (permutation p < 0.01) and beats the mean pose (p < 0.01): "
-              f"{r['uses_audio_and_beats_mean_pose_p01']}\n")
-        print("| model | PCK (3 seeds) | − strongest trivial (p) | matched − re-paired audio (permutation p) | − oracle (p) | oracle |")
+        print(
+            f"- uses the audio, permutation test, p < 0.05: {r['permutation_p05']} cells (chance "
+            f"{r['permutation_p05_chance']:.2f}; P(>= that many by chance) = {r['permutation_p05_p_by_chance']:.3f}); "
+            f"p < 0.01: {r['permutation_p01']}"
+        )
+        print(
+            f"- better than the one shuffled-audio control, interval bootstrap, p < 0.05: {r['bootstrap_better_p05']} "
+            f"(chance {r['bootstrap_better_p05_chance']:.2f}; P = {r['bootstrap_better_p05_p_by_chance']:.3f}); "
+            f"different in either direction: {r['bootstrap_two_sided_p05']}"
+        )
+        print(
+            f"- uses the audio (permutation p < 0.01) and beats the mean pose (p < 0.01): "
+            f"{r['uses_audio_and_beats_mean_pose_p01']}\n"
+        )
+        print(
+            "| model | PCK (3 seeds) | − strongest trivial (p) | matched − re-paired audio (permutation p) | − oracle (p) | oracle |"
+        )
         print("|---|---|---|---|---|---|")
         for x in r["summaries"]:
             h = x["headline"]
 
             def hb(key, h=h):
                 return f"{h[key]['diff']:+.3f} ({h[key]['p']:.3f})" if key in h else "—"
+
             pck = x["pck"]
-            print(f"| {x['model']} | {pck[0]:.3f} ± {pck[1]:.3f} | {hb('strongest_trivial')} "
-                  f"({h.get('strongest_trivial', {}).get('against', '')}) | {hb('audio_permutation')} | {hb('oracle')} | "
-                  f"{x.get('oracle', [float('nan')])[0]:.3f} |")
+            print(
+                f"| {x['model']} | {pck[0]:.3f} ± {pck[1]:.3f} | {hb('strongest_trivial')} "
+                f"({h.get('strongest_trivial', {}).get('against', '')}) | {hb('audio_permutation')} | {hb('oracle')} | "
+                f"{x.get('oracle', [float('nan')])[0]:.3f} |"
+            )
         print()
-        print("| model | seed | speaker | matched − re-paired | permutation p | − one shuffled control | bootstrap p "
-              "| − mean pose | p | − oracle | p |")
+        print(
+            "| model | seed | speaker | matched − re-paired | permutation p | − one shuffled control | bootstrap p "
+            "| − mean pose | p | − oracle | p |"
+        )
         print("|---|---|---|---|---|---|---|---|---|---|---|")
         nan = {"diff": float("nan"), "p": float("nan")}
         for x in r["cells"]:
             o, q = x.get("oracle", nan), x.get("permutation", nan)
-            print(f"| {x['model']} | {x['seed']} | {x['speaker']} | {q['diff']:+.3f} | {q['p']:.3f} | "
-                  f"{x['shuffled_audio']['diff']:+.3f} | {x['shuffled_audio']['p']:.3f} | {x['mean_pose']['diff']:+.3f} | "
-                  f"{x['mean_pose']['p']:.3f} | {o['diff']:+.3f} | {o['p']:.3f} |")
+            print(
+                f"| {x['model']} | {x['seed']} | {x['speaker']} | {q['diff']:+.3f} | {q['p']:.3f} | "
+                f"{x['shuffled_audio']['diff']:+.3f} | {x['shuffled_audio']['p']:.3f} | {x['mean_pose']['diff']:+.3f} | "
+                f"{x['mean_pose']['p']:.3f} | {o['diff']:+.3f} | {o['p']:.3f} |"
+            )
     print(f"\nwall {wall / 60:.1f} min", file=sys.stderr)
 
 

@@ -21,6 +21,7 @@ Usage: python benchmarks/dataset_bench.py [--work DIR] [--minutes 120] [--items 
    every needed array of every interval into memory as the original PATS loader does.
 Prints one line and writes benchmarks/results/dataset.json.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -51,6 +52,7 @@ def vm_rss_mb() -> float:
 def _make(raw: Path, out: Path, speakers: int, minutes: float) -> dict:
     from pats.ingest import ingest
     from pats.synth import synthesize
+
     t = {}
     if not (out / "corpus.json").is_file():
         t0 = time.perf_counter()
@@ -90,6 +92,7 @@ def _loader_rate(ds, indices, workers: int, plain: bool = False) -> tuple[float,
     of 64: `ds.loader()` (persistent workers: the pass timed is the second), or with `plain` a DataLoader
     with torch's default collate."""
     from torch.utils.data import DataLoader
+
     if plain:
         loader = DataLoader(ds, batch_size=BATCH, sampler=indices, num_workers=workers)
     else:
@@ -111,6 +114,7 @@ class _Ceiling:
 
     def __init__(self, ds, indices):
         from pats.audio import frame_times_400
+
         sel = ds._sel
         self.arrays = {}
         for u in np.unique(ds._win_unit[indices]):
@@ -123,17 +127,21 @@ class _Ceiling:
     def batch(self, b: int) -> dict:
         """Batch b (windows [b * 64, (b + 1) * 64) of the indices)."""
         import torch
+
         poses, mels = [], []
         sl = slice(b * BATCH, (b + 1) * BATCH)
         for u, s, a in zip(self.units[sl], self.starts[sl], self.a0[sl]):
             pose, mel = self.arrays[u]
-            poses.append(pose[s:s + 64])
-            m = mel[a:a + self.n_mel]
+            poses.append(pose[s : s + 64])
+            m = mel[a : a + self.n_mel]
             if len(m) < self.n_mel:
                 m = np.concatenate([m, np.repeat(m[-1:], self.n_mel - len(m), axis=0)])
             mels.append(m)
-        return {"pose": torch.from_numpy(np.stack(poses)), "mel": torch.from_numpy(np.stack(mels)),
-                "style": torch.zeros(len(poses))}
+        return {
+            "pose": torch.from_numpy(np.stack(poses)),
+            "mel": torch.from_numpy(np.stack(mels)),
+            "style": torch.zeros(len(poses)),
+        }
 
 
 def _memory_rate(ds, indices) -> float:
@@ -148,17 +156,20 @@ def _interleaved(ds, mem, indices: list[int], rounds: int) -> dict[str, list[flo
     """Windows/s of the readers with no workers, each round one pass of each, batch by batch in turn (the
     machine's load moves from second to second; this way every reader sees the same)."""
     from torch.utils.data import DataLoader
+
     ceiling = _Ceiling(ds, np.asarray(indices))
     batches = -(-len(indices) // BATCH)
     rates: dict[str, list[float]] = {k: [] for k in ("ceiling", "workers0", "in_memory", "plain_dataloader")}
     for _ in range(rounds):
-        its = {"workers0": iter(ds.loader(batch_size=BATCH, sampler=indices)),
-               "in_memory": iter(mem.loader(batch_size=BATCH, sampler=indices)),
-               "plain_dataloader": iter(DataLoader(ds, batch_size=BATCH, sampler=indices))}
+        its = {
+            "workers0": iter(ds.loader(batch_size=BATCH, sampler=indices)),
+            "in_memory": iter(mem.loader(batch_size=BATCH, sampler=indices)),
+            "plain_dataloader": iter(DataLoader(ds, batch_size=BATCH, sampler=indices)),
+        }
         spent = dict.fromkeys(rates, 0.0)
         names = list(rates)
         for b in range(batches):
-            for k in names[b % len(names):] + names[:b % len(names)]:
+            for k in names[b % len(names) :] + names[: b % len(names)]:
                 t0 = time.perf_counter()
                 ceiling.batch(b) if k == "ceiling" else next(its[k])
                 spent[k] += time.perf_counter() - t0
@@ -174,6 +185,7 @@ def _read_rates(ds, indices) -> tuple[float, float]:
     import h5py
 
     from pats import shards
+
     sel = ds._sel
     units = ds._win_unit[indices]
     starts = ds._win_k[indices].astype(np.int64) * ds._pose_step
@@ -197,8 +209,8 @@ def _read_rates(ds, indices) -> tuple[float, float]:
     t0 = time.perf_counter()
     for u, s, a in zip(units, starts, a0):
         (hp, hm), po, mo = info[u]
-        hp[po + s:po + s + 64]
-        hm[mo + a:mo + a + n_mel]
+        hp[po + s : po + s + 64]
+        hm[mo + a : mo + a + n_mel]
     raw = len(units) / (time.perf_counter() - t0)
     for f in files.values():
         f.close()
@@ -212,12 +224,18 @@ def throughput(out: Path, items: int, rounds: int) -> dict:
     import statistics
 
     from pats.dataset import PATSDataset
+
     ds = PATSDataset(out, "all", split=None, modalities=MODS)
     mem = PATSDataset(out, "all", split=None, modalities=MODS, in_memory=True)
     rng = np.random.default_rng(0)
     idx = rng.integers(0, len(ds), items).tolist()
-    res = {"windows": len(ds), "speakers": ds.speakers, "items": items, "rounds": rounds,
-           "dtype": str(ds.dtypes[MODS[0]])}
+    res = {
+        "windows": len(ds),
+        "speakers": ds.speakers,
+        "items": items,
+        "rounds": rounds,
+        "dtype": str(ds.dtypes[MODS[0]]),
+    }
     _warm(out)
     _interleaved(ds, mem, idx[: BATCH * 8], 1)  # warm-up
     rates = _interleaved(ds, mem, idx, rounds)
@@ -261,6 +279,7 @@ def child_startup(out: str, mode: str) -> None:
 
     import pats.dataset  # noqa: F401
     from pats.dataset import PATSDataset
+
     rss0 = vm_rss_mb()
     t0 = time.perf_counter()
     ds = PATSDataset(out, "all", split=None, modalities=MODS, in_memory=(mode == "memory"))
@@ -268,17 +287,34 @@ def child_startup(out: str, mode: str) -> None:
     ds[len(ds) // 2]
     t2 = time.perf_counter()
     rss1 = vm_rss_mb()
-    print(json.dumps({"mode": mode, "startup_s": t1 - t0, "first_item_s": t2 - t1, "rss_before_mb": rss0,
-                      "rss_after_mb": rss1, "rss_growth_mb": rss1 - rss0, "windows": len(ds),
-                      "speakers": len(ds.speakers), "intervals": int(len(ds._sel))}))
+    print(
+        json.dumps(
+            {
+                "mode": mode,
+                "startup_s": t1 - t0,
+                "first_item_s": t2 - t1,
+                "rss_before_mb": rss0,
+                "rss_after_mb": rss1,
+                "rss_growth_mb": rss1 - rss0,
+                "windows": len(ds),
+                "speakers": len(ds.speakers),
+                "intervals": int(len(ds._sel)),
+            }
+        )
+    )
 
 
 def startup(out: Path) -> dict:
     res = {}
     _warm(out)
     for mode in ("lazy", "memory"):
-        line = subprocess.run([sys.executable, __file__, "--child", str(out), mode], check=True,
-                              capture_output=True, text=True).stdout.strip().splitlines()[-1]
+        line = (
+            subprocess.run(
+                [sys.executable, __file__, "--child", str(out), mode], check=True, capture_output=True, text=True
+            )
+            .stdout.strip()
+            .splitlines()[-1]
+        )
         res[mode] = json.loads(line)
     return res
 
@@ -303,27 +339,31 @@ def main() -> None:
     work = args.work
     t_big = _make(work / "raw_big", work / "corpus_big", args.speakers, args.minutes)
     t_25 = _make(work / "raw_25", work / "corpus_25", 25, args.startup_minutes)
-    res = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
-           "corpus": {"minutes": args.minutes, "speakers": args.speakers, **t_big},
-           "startup_corpus": {"minutes": args.startup_minutes, "speakers": 25, **t_25}}
+    res = {
+        "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
+        "corpus": {"minutes": args.minutes, "speakers": args.speakers, **t_big},
+        "startup_corpus": {"minutes": args.startup_minutes, "speakers": 25, **t_25},
+    }
     res["throughput"] = throughput(work / "corpus_big", args.items, args.rounds)
     res["startup"] = startup(work / "corpus_25")
     (HERE / "results").mkdir(exist_ok=True)
     (HERE / "results" / "dataset.json").write_text(json.dumps(res, indent=2) + "\n")
     th, su = res["throughput"], res["startup"]
-    print(f"dataset: {th['windows']} windows; random 64-frame windows/s, medians of {th['rounds']} rounds, batch by "
-          f"batch in turn: ceiling (in-memory slicing) {th['memory_slicing_per_s']:.0f}; lazy, no workers "
-          f"{th['workers0_per_s']:.0f} ({th['workers0_ratio']:.2f}; rounds "
-          f"{', '.join(f'{r:.2f}' for r in th['workers0_ratio_by_round'])}); in_memory {th['in_memory_per_s']:.0f} "
-          f"({th['in_memory_ratio']:.2f}; rounds {', '.join(f'{r:.2f}' for r in th['in_memory_ratio_by_round'])}); "
-          f"plain DataLoader {th['plain_dataloader_per_s']:.0f} ({th['plain_dataloader_ratio']:.2f}); pass by pass: "
-          f"no workers {th['pass_workers0_per_s']:.0f}, 1 worker {th['workers1_per_s']:.0f} "
-          f"({th['workers1_vs_workers0']:.2f}x), 2 workers {th['workers2_per_s']:.0f} "
-          f"({th['workers2_vs_workers0']:.2f}x), "
-          f"CPU ms a batch (all processes) {', '.join(f'{v:.1f}' for v in th['cpu_ms_per_batch'].values())}; "
-          f"source.read alone {th['source_read_per_s']:.0f}/s, h5py slicing {th['h5py_slicing_per_s']:.0f}/s; "
-          f"25 speakers start-up lazy {su['lazy']['startup_s']:.2f} s +{su['lazy']['rss_growth_mb']:.0f} MB vs all in "
-          f"memory {su['memory']['startup_s']:.2f} s +{su['memory']['rss_growth_mb']:.0f} MB")
+    print(
+        f"dataset: {th['windows']} windows; random 64-frame windows/s, medians of {th['rounds']} rounds, batch by "
+        f"batch in turn: ceiling (in-memory slicing) {th['memory_slicing_per_s']:.0f}; lazy, no workers "
+        f"{th['workers0_per_s']:.0f} ({th['workers0_ratio']:.2f}; rounds "
+        f"{', '.join(f'{r:.2f}' for r in th['workers0_ratio_by_round'])}); in_memory {th['in_memory_per_s']:.0f} "
+        f"({th['in_memory_ratio']:.2f}; rounds {', '.join(f'{r:.2f}' for r in th['in_memory_ratio_by_round'])}); "
+        f"plain DataLoader {th['plain_dataloader_per_s']:.0f} ({th['plain_dataloader_ratio']:.2f}); pass by pass: "
+        f"no workers {th['pass_workers0_per_s']:.0f}, 1 worker {th['workers1_per_s']:.0f} "
+        f"({th['workers1_vs_workers0']:.2f}x), 2 workers {th['workers2_per_s']:.0f} "
+        f"({th['workers2_vs_workers0']:.2f}x), "
+        f"CPU ms a batch (all processes) {', '.join(f'{v:.1f}' for v in th['cpu_ms_per_batch'].values())}; "
+        f"source.read alone {th['source_read_per_s']:.0f}/s, h5py slicing {th['h5py_slicing_per_s']:.0f}/s; "
+        f"25 speakers start-up lazy {su['lazy']['startup_s']:.2f} s +{su['lazy']['rss_growth_mb']:.0f} MB vs all in "
+        f"memory {su['memory']['startup_s']:.2f} s +{su['memory']['rss_growth_mb']:.0f} MB"
+    )
     if tmp is not None:
         tmp.cleanup()
 

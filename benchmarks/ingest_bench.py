@@ -9,6 +9,7 @@ Ceilings: (1) parsing the same OpenPose JSON alone (read + simdjson + arrays, no
 ceilings (the cluster is started and its workers import pats outside the timed part).
 Prints one line and writes benchmarks/results/ingest.json.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -112,12 +113,18 @@ def _figures(t_e2e: float, ceilings: dict, frames: int, audio_seconds: float, su
     """Rates of one end-to-end time and its ratios to the ceilings measured with as many processes."""
     t_json, t_mel, t_dec = ceilings["json"], ceilings["mel"], ceilings["decode"]
     return {
-        "seconds_end_to_end": t_e2e, "seconds_json_ceiling": t_json, "seconds_mel_ceiling": t_mel,
-        "frames_per_s": frames / t_e2e, "frames_per_s_ceiling": frames / t_json, "frames_ratio": t_json / t_e2e,
-        "audio_s_per_s": audio_seconds / t_e2e, "audio_s_per_s_ceiling": audio_seconds / t_mel,
+        "seconds_end_to_end": t_e2e,
+        "seconds_json_ceiling": t_json,
+        "seconds_mel_ceiling": t_mel,
+        "frames_per_s": frames / t_e2e,
+        "frames_per_s_ceiling": frames / t_json,
+        "frames_ratio": t_json / t_e2e,
+        "audio_s_per_s": audio_seconds / t_e2e,
+        "audio_s_per_s_ceiling": audio_seconds / t_mel,
         "audio_ratio": t_mel / t_e2e,
         "combined_ratio": (t_json + t_mel) / t_e2e,
-        "seconds_decode": t_dec, "with_decode_ratio": (t_json + t_mel + t_dec) / t_e2e,
+        "seconds_decode": t_dec,
+        "with_decode_ratio": (t_json + t_mel + t_dec) / t_e2e,
         "intervals": summary.ok + summary.partial,
     }
 
@@ -148,6 +155,7 @@ def main() -> None:
         raw = args.raw
         if raw is None:
             from pats.synth import synthesize
+
             raw = work / "raw"
             synthesize(raw, speakers=args.speakers, minutes=args.minutes, seed=0)
         frames, segments = _frame_files(raw)
@@ -164,8 +172,12 @@ def main() -> None:
         for jobs in (1, 2):
             ceilings[jobs] = {
                 name: statistics.median(_timed(fn, _split(items, jobs), jobs) for _ in range(args.repeats))
-                for name, fn, items in (("json", _parse_only, frames), ("mel", _mels_only, decoded),
-                                        ("decode", _decode_only, good))}
+                for name, fn, items in (
+                    ("json", _parse_only, frames),
+                    ("mel", _mels_only, decoded),
+                    ("decode", _decode_only, good),
+                )
+            }
             t_e2e, summary = _end_to_end(raw, work, args.repeats, jobs=jobs)
             results[f"jobs{jobs}"] = _figures(t_e2e, ceilings[jobs], len(frames), audio_seconds, summary)
         results["scaling_2_jobs"] = results["jobs1"]["seconds_end_to_end"] / results["jobs2"]["seconds_end_to_end"]
@@ -173,19 +185,28 @@ def main() -> None:
             t_e2e, summary = _dask_end_to_end(raw, work, args.repeats)
             results["dask2"] = _figures(t_e2e, ceilings[2], len(frames), audio_seconds, summary)
             results["scaling_dask_2_workers"] = results["jobs1"]["seconds_end_to_end"] / t_e2e
-        results["corpus"] = {"source_frames": len(frames), "audio_seconds": audio_seconds, "raw": str(args.raw or "synth"),
-                             "minutes": args.minutes, "speakers": args.speakers}
+        results["corpus"] = {
+            "source_frames": len(frames),
+            "audio_seconds": audio_seconds,
+            "raw": str(args.raw or "synth"),
+            "minutes": args.minutes,
+            "speakers": args.speakers,
+        }
         results["machine"] = {"cpus": os.cpu_count(), "python": platform.python_version(), "repeats": args.repeats}
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(results, indent=2) + "\n")
         j1, j2 = results["jobs1"], results["jobs2"]
-        print(f"ingest: {j1['frames_per_s']:.0f} frames/s ({j1['frames_ratio']:.2f} of JSON-only), "
-              f"{j1['audio_s_per_s']:.0f} s audio/s ({j1['audio_ratio']:.2f} of log-mel-only), "
-              f"{j1['combined_ratio']:.2f} of JSON+log-mel ({j1['with_decode_ratio']:.2f} counting decoding) with 1 job; "
-              f"2 jobs {j2['combined_ratio']:.2f} of the 2-process ceiling, {results['scaling_2_jobs']:.2f}x scaling")
+        print(
+            f"ingest: {j1['frames_per_s']:.0f} frames/s ({j1['frames_ratio']:.2f} of JSON-only), "
+            f"{j1['audio_s_per_s']:.0f} s audio/s ({j1['audio_ratio']:.2f} of log-mel-only), "
+            f"{j1['combined_ratio']:.2f} of JSON+log-mel ({j1['with_decode_ratio']:.2f} counting decoding) with 1 job; "
+            f"2 jobs {j2['combined_ratio']:.2f} of the 2-process ceiling, {results['scaling_2_jobs']:.2f}x scaling"
+        )
         if args.dask:
-            print(f"dask, 2 workers: {results['dask2']['combined_ratio']:.2f} of the 2-process ceiling, "
-                  f"{results['scaling_dask_2_workers']:.2f}x the 1-job rate")
+            print(
+                f"dask, 2 workers: {results['dask2']['combined_ratio']:.2f} of the 2-process ceiling, "
+                f"{results['scaling_dask_2_workers']:.2f}x the 1-job rate"
+            )
     finally:
         shutil.rmtree(work, ignore_errors=True)
 

@@ -16,6 +16,7 @@ Usage: python benchmarks/models_bench.py [--presets cpu,paper] [--models ...] [-
 - inference: generate() on one 64-frame window (batch 1), median of `--reps`.
 Writes benchmarks/results/models.json and prints one line per model and preset.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -41,7 +42,7 @@ def matmul_rate(device, n=2048, reps=5):
     for _ in range(reps):
         a @ b
     sync(device)
-    return 2 * n ** 3 * reps / (time.perf_counter() - t)
+    return 2 * n**3 * reps / (time.perf_counter() - t)
 
 
 def sync(device):
@@ -51,23 +52,42 @@ def sync(device):
 
 def batch(B, n_speakers, M, audio_rows, device, seed=0):
     g = torch.Generator().manual_seed(seed)
-    b = {"audio/log_mel_400": torch.randn(B, audio_rows, 64, generator=g),
-         "pose/normalize": torch.randn(B, 64, 96, generator=g),
-         "style": torch.arange(B) % n_speakers, "cluster": torch.randint(0, M, (B, 64), generator=g)}
+    b = {
+        "audio/log_mel_400": torch.randn(B, audio_rows, 64, generator=g),
+        "pose/normalize": torch.randn(B, 64, 96, generator=g),
+        "style": torch.arange(B) % n_speakers,
+        "cluster": torch.randint(0, M, (B, 64), generator=g),
+    }
     return {k: v.to(device) for k, v in b.items()}
 
 
-def _conv_backward_flops(grad_out_shape, x_shape, w_shape, _bias, _stride, _padding, _dilation, transposed,
-                         _output_padding, _groups, output_mask, out_shape=None, **_):
+def _conv_backward_flops(
+    grad_out_shape,
+    x_shape,
+    w_shape,
+    _bias,
+    _stride,
+    _padding,
+    _dilation,
+    transposed,
+    _output_padding,
+    _groups,
+    output_mask,
+    out_shape=None,
+    **_,
+):
     """torch's formula over-counts grouped convolutions' backward (x (1 + groups)); each requested gradient
     (input, weight) costs one forward convolution, which conv_flop_count counts correctly for groups."""
     from torch.utils.flop_counter import conv_flop_count
+
     one = conv_flop_count(list(x_shape), list(w_shape), list(grad_out_shape), transposed=transposed)
     return one * (int(bool(output_mask[0])) + int(bool(output_mask[1])))
 
 
 def flops_of(fn):
-    with FlopCounterMode(display=False, custom_mapping={torch.ops.aten.convolution_backward: _conv_backward_flops}) as fc:
+    with FlopCounterMode(
+        display=False, custom_mapping={torch.ops.aten.convolution_backward: _conv_backward_flops}
+    ) as fc:
         fn()
     return fc.get_total_flops()
 
@@ -75,6 +95,7 @@ def flops_of(fn):
 def _m(name, args):
     """--M for the models that have mixture components (the others take no M)."""
     from pats.models.config import settable
+
     return {"M": args.M} if "M" in settable(name) else {}
 
 
@@ -83,6 +104,7 @@ def meta_step_flops(name, n_spk, args, phase):
     import torch.nn.functional as F
 
     from pats.models.base import gan_loss
+
     m = pm.build(name, preset="paper", n_speakers=n_spk, device="meta", **_m(name, args))
     m._rng = torch.Generator()
     b = batch(args.batch, n_spk, args.M, args.audio_rows, "meta")
@@ -94,6 +116,7 @@ def meta_step_flops(name, n_spk, args, phase):
             return
         terms, fake = m.g_losses(b)
         (sum(terms.values()) + gan_loss(m.config.gan, m.D(m.d_input(fake)), 1.0)).backward()
+
     return flops_of(step)
 
 
@@ -127,7 +150,7 @@ def bench(name, preset, args, peak):
             out[f"flops_step_{key}"] = flops_of(lambda ph=ph: m.train_step(b, phase=ph))
             out[f"s_step_{key}"] = timed(lambda ph=ph: m.train_step(b, phase=ph), args.device, args.reps)
     for k in [k for k in out if k.startswith("s_step_")]:
-        ph = k[len("s_step_"):]
+        ph = k[len("s_step_") :]
         out[f"gflops_per_s_{ph}"] = out[f"flops_step_{ph}"] / out[k] / 1e9
         out[f"fraction_of_matmul_{ph}"] = out[f"flops_step_{ph}"] / out[k] / peak
     if "s_step_d" in out and "s_step_g" in out:
@@ -168,13 +191,25 @@ def main():
             rows.append(r)
             steps = " ".join(f"{k[7:]}={v * 1e3:.0f}ms" for k, v in r.items() if k.startswith("s_step_"))
             fr = " ".join(f"{v:.2f}" for k, v in r.items() if k.startswith("fraction_of_matmul_"))
-            print(f"{preset:5s} {name:10s} params={r['params']:>10,d} {steps} infer={r['s_infer_window'] * 1e3:.1f}ms "
-                  f"frac_of_matmul={fr}", flush=True)
-    res = {"device": args.device, "threads": torch.get_num_threads(), "cpu_count": os.cpu_count(),
-           "torch": torch.__version__, "platform": platform.platform(), "matmul_gflops": peak / 1e9,
-           "batch": args.batch, "audio_rows": args.audio_rows, "speakers": args.speakers, "M": args.M,
-           "note": "paper preset: one timed G step per model, FLOPs counted on the meta device",
-           "results": rows}
+            print(
+                f"{preset:5s} {name:10s} params={r['params']:>10,d} {steps} infer={r['s_infer_window'] * 1e3:.1f}ms "
+                f"frac_of_matmul={fr}",
+                flush=True,
+            )
+    res = {
+        "device": args.device,
+        "threads": torch.get_num_threads(),
+        "cpu_count": os.cpu_count(),
+        "torch": torch.__version__,
+        "platform": platform.platform(),
+        "matmul_gflops": peak / 1e9,
+        "batch": args.batch,
+        "audio_rows": args.audio_rows,
+        "speakers": args.speakers,
+        "M": args.M,
+        "note": "paper preset: one timed G step per model, FLOPs counted on the meta device",
+        "results": rows,
+    }
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(res, indent=1))
     print(f"matmul {peak / 1e9:.1f} GFLOP/s; wrote {args.out}")

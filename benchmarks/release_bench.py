@@ -22,6 +22,7 @@ The folder: `--files` interval files (default 10,000), all of them the one real 
    in_memory holds 10,000 copies (4.6 GB) in memory.
 Prints one line and writes benchmarks/results/release.json.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -72,10 +73,20 @@ def make_release(folder: Path, files: int, real: Path) -> dict:
             os.symlink(master, d / f"{iid}.h5")
         start = 10.0 * (i // len(SPEAKERS))
         split = "dev" if i == files - 2 else "test" if i == files - 1 else "train"
-        rows.append({"dataset": split, "delta_time": repr(109 / 15), "end_time": timestamp(start + 109 / 15),
-                     "interval_id": iid, "speaker": speaker, "start_time": timestamp(start),
-                     "video_fn": f"{speaker}_video_{i // 400}.mp4", "video_link": ""})
+        rows.append(
+            {
+                "dataset": split,
+                "delta_time": repr(109 / 15),
+                "end_time": timestamp(start + 109 / 15),
+                "interval_id": iid,
+                "speaker": speaker,
+                "start_time": timestamp(start),
+                "video_fn": f"{speaker}_video_{i // 400}.mp4",
+                "video_link": "",
+            }
+        )
     import pandas as pd
+
     pd.DataFrame(rows, columns=list(RELEASE_COLUMNS)).to_csv(folder / "cmu_intervals_df.csv", index=False)
     pd.DataFrame(columns=list(RELEASE_COLUMNS)).to_csv(folder / "cmu_intervals_df_transforms.csv", index=False)
     return {"made": True, "links": link}
@@ -88,6 +99,7 @@ def child(folder: str, mode: str) -> None:
     import pats.dataset  # noqa: F401
     import pats.release  # noqa: F401
     from pats.dataset import PATSDataset
+
     imports_s = time.perf_counter() - t
     rss0 = vm_rss_mb()
     mods = MODS + (("text/tokens",) if mode == "text" else ())
@@ -96,16 +108,31 @@ def child(folder: str, mode: str) -> None:
     t1 = time.perf_counter()
     ds.batch(list(range(0, len(ds), max(1, len(ds) // BATCH)))[:BATCH])
     t2 = time.perf_counter()
-    print(json.dumps({"mode": mode, "imports_s": imports_s, "startup_s": t1 - t0, "first_batch_s": t2 - t1,
-                      "rss_growth_mb": vm_rss_mb() - rss0,
-                      "windows": len(ds), "intervals": len(ds._sel)}))
+    print(
+        json.dumps(
+            {
+                "mode": mode,
+                "imports_s": imports_s,
+                "startup_s": t1 - t0,
+                "first_batch_s": t2 - t1,
+                "rss_growth_mb": vm_rss_mb() - rss0,
+                "windows": len(ds),
+                "intervals": len(ds._sel),
+            }
+        )
+    )
 
 
 def startup(folder: Path) -> dict:
     res = {}
     for mode in ("first", "again", "text", "text_again"):
-        line = subprocess.run([sys.executable, __file__, "--child", str(folder), mode], check=True,
-                              capture_output=True, text=True).stdout.strip().splitlines()[-1]
+        line = (
+            subprocess.run(
+                [sys.executable, __file__, "--child", str(folder), mode], check=True, capture_output=True, text=True
+            )
+            .stdout.strip()
+            .splitlines()[-1]
+        )
         res[mode] = json.loads(line)
     return res
 
@@ -122,23 +149,31 @@ def _rate(ds, order: np.ndarray) -> float:
 
 def throughput(folder: Path, items: int, repeats: int) -> dict:
     from pats.dataset import PATSDataset
+
     lazy = PATSDataset(folder, list(SPEAKERS), split="train", modalities=MODS, hop=5)
     order = np.random.default_rng(0).permutation(len(lazy))[:items]
     t0 = time.perf_counter()
     mem = PATSDataset(folder, list(SPEAKERS), split="train", modalities=MODS, hop=5, in_memory=True)
     load_s = time.perf_counter() - t0
     same = all(np.array_equal(lazy.batch(order[:BATCH])[k].numpy(), mem.batch(order[:BATCH])[k].numpy()) for k in MODS)
-    res = {"windows": len(lazy), "items": int(len(order)), "dtype": str(lazy.dtypes[MODS[0]]), "same_items": same,
-           "in_memory_load_s": load_s}
+    res = {
+        "windows": len(lazy),
+        "items": int(len(order)),
+        "dtype": str(lazy.dtypes[MODS[0]]),
+        "same_items": same,
+        "in_memory_load_s": load_s,
+    }
     _rate(lazy, order[: BATCH * 20])  # warm-up: the page cache, the descriptor cache
     _rate(mem, order[: BATCH * 20])
     rates = {"lazy": [], "in_memory": []}
     for _ in range(repeats):  # batch by batch in turn, so that both see the same load of the machine
-        its = {"lazy": iter(lazy.loader(batch_size=BATCH, sampler=order.tolist())),
-               "in_memory": iter(mem.loader(batch_size=BATCH, sampler=order.tolist()))}
+        its = {
+            "lazy": iter(lazy.loader(batch_size=BATCH, sampler=order.tolist())),
+            "in_memory": iter(mem.loader(batch_size=BATCH, sampler=order.tolist())),
+        }
         spent = {"lazy": 0.0, "in_memory": 0.0}
         for b in range(-(-len(order) // BATCH)):
-            for name in (("lazy", "in_memory") if b % 2 == 0 else ("in_memory", "lazy")):
+            for name in ("lazy", "in_memory") if b % 2 == 0 else ("in_memory", "lazy"):
                 t0 = time.perf_counter()
                 next(its[name])
                 spent[name] += time.perf_counter() - t0
@@ -174,20 +209,24 @@ def main() -> None:
     cache = args.work / "cache"
     shutil.rmtree(cache, ignore_errors=True)
     os.environ["PATS_CACHE_DIR"] = str(cache)  # a fresh index: the first open below builds it
-    res = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
-           "folder": {"files": args.files, **make_release(folder, args.files, args.real)}}
+    res = {
+        "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
+        "folder": {"files": args.files, **make_release(folder, args.files, args.real)},
+    }
     res["startup"] = startup(folder)
     res["throughput"] = throughput(folder, args.items, args.repeats)
     (HERE / "results").mkdir(exist_ok=True)
     (HERE / "results" / "release.json").write_text(json.dumps(res, indent=2) + "\n")
     su, th = res["startup"], res["throughput"]
-    print(f"release folder of {args.files} files: start-up first {su['first']['startup_s']:.2f} s (builds the index), "
-          f"again {su['again']['startup_s']:.2f} s (+{su['again']['rss_growth_mb']:.0f} MB), with text/tokens "
-          f"{su['text']['startup_s']:.2f} s then {su['text_again']['startup_s']:.2f} s; {th['windows']} windows, "
-          f"shuffled, batches of {BATCH}, medians: lazy {th['lazy_per_s']:.0f}/s, "
-          f"in_memory {th['in_memory_per_s']:.0f}/s "
-          f"(loaded in {th['in_memory_load_s']:.1f} s): ratio {th['ratio']:.2f} "
-          f"(passes: {', '.join(f'{r:.2f}' for r in th['ratios_each_pass'])})")
+    print(
+        f"release folder of {args.files} files: start-up first {su['first']['startup_s']:.2f} s (builds the index), "
+        f"again {su['again']['startup_s']:.2f} s (+{su['again']['rss_growth_mb']:.0f} MB), with text/tokens "
+        f"{su['text']['startup_s']:.2f} s then {su['text_again']['startup_s']:.2f} s; {th['windows']} windows, "
+        f"shuffled, batches of {BATCH}, medians: lazy {th['lazy_per_s']:.0f}/s, "
+        f"in_memory {th['in_memory_per_s']:.0f}/s "
+        f"(loaded in {th['in_memory_load_s']:.1f} s): ratio {th['ratio']:.2f} "
+        f"(passes: {', '.join(f'{r:.2f}' for r in th['ratios_each_pass'])})"
+    )
     if tmp is not None:
         tmp.cleanup()
 

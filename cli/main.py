@@ -1,4 +1,5 @@
 """The `pats` command: parsing, progress and messages; the work is done by the library."""
+
 from __future__ import annotations
 
 import os
@@ -44,8 +45,9 @@ def _progress_seconds() -> float:
     except ValueError:
         value = -1.0
     if not value >= 0 or value == float("inf"):
-        raise click.UsageError(f"{PROGRESS_ENV}={text!r}: give the seconds between progress lines, a number >= 0 "
-                               "(0: none)")
+        raise click.UsageError(
+            f"{PROGRESS_ENV}={text!r}: give the seconds between progress lines, a number >= 0 (0: none)"
+        )
     return value
 
 
@@ -87,8 +89,9 @@ class _Bar:
     def __call__(self, done: int, total: int) -> None:
         if self.tty:
             if self.bar is None:
-                self.bar = click.progressbar(length=total, label=self.label, file=sys.stderr, show_pos=True,
-                                             show_eta=True)
+                self.bar = click.progressbar(
+                    length=total, label=self.label, file=sys.stderr, show_pos=True, show_eta=True
+                )
                 self.bar.__enter__()
             self.bar.update(done - self.done)
             self.done = done
@@ -207,25 +210,65 @@ def _resample(ctx: click.Context, param: click.Parameter, value: str) -> str:
 @click.argument("raw", type=click.Path(exists=True, file_okay=False))
 @click.argument("out", type=click.Path(file_okay=False))
 @click.option("--jobs", "-j", type=click.IntRange(min=1), default=None, help="Worker processes [default: all cores].")
-@click.option("--executor", default="local", show_default=True, callback=_executor,
-              help="Where the per-interval jobs run: 'local' (--jobs processes), or the workers of a "
-                   "dask.distributed scheduler, e.g. dask://10.0.0.5:8786 (--jobs is then unused). The workers "
-                   "must see RAW at the same path (a shared filesystem); the corpus written is the same.")
-@click.option("--strict", is_flag=True, help="Stop with a non-zero exit at the first rejection (warnings do not stop it).")
-@click.option("--fps", type=click.FloatRange(min=0, min_open=True), default=None,
-              help="Source frame rate for videos that have none in videos.csv or the interval table.")
-@click.option("--pattern", default="*_keypoints.json", show_default=True,
-              help="File-name pattern of the OpenPose frame files; the frame number is the last number in it.")
-@click.option("--min-detected", type=click.FloatRange(0, 1), default=0.5, show_default=True,
-              help="Reject an interval where fewer frames than this fraction show a person.")
-@click.option("--resample", default="soxr_hq", show_default=True, callback=_resample,
-              help="Resampler to 16 kHz for log_mel_400: soxr_vhq/hq/mq/lq/qq, or a librosa res_type (fft, scipy, "
-                   "polyphase; kaiser_best, which PATS used, and kaiser_fast need resampy; linear, "
-                   "zero_order_hold and sinc_* need samplerate).")
-@click.option("--shard-hours", type=click.FloatRange(min=0, min_open=True), default=1.0, show_default=True,
-              help="Hours of intervals per shard file.")
-def ingest(raw: str, out: str, jobs: int | None, executor: str, strict: bool, fps: float | None, pattern: str,
-           min_detected: float, resample: str, shard_hours: float) -> None:
+@click.option(
+    "--executor",
+    default="local",
+    show_default=True,
+    callback=_executor,
+    help="Where the per-interval jobs run: 'local' (--jobs processes), or the workers of a "
+    "dask.distributed scheduler, e.g. dask://10.0.0.5:8786 (--jobs is then unused). The workers "
+    "must see RAW at the same path (a shared filesystem); the corpus written is the same.",
+)
+@click.option(
+    "--strict", is_flag=True, help="Stop with a non-zero exit at the first rejection (warnings do not stop it)."
+)
+@click.option(
+    "--fps",
+    type=click.FloatRange(min=0, min_open=True),
+    default=None,
+    help="Source frame rate for videos that have none in videos.csv or the interval table.",
+)
+@click.option(
+    "--pattern",
+    default="*_keypoints.json",
+    show_default=True,
+    help="File-name pattern of the OpenPose frame files; the frame number is the last number in it.",
+)
+@click.option(
+    "--min-detected",
+    type=click.FloatRange(0, 1),
+    default=0.5,
+    show_default=True,
+    help="Reject an interval where fewer frames than this fraction show a person.",
+)
+@click.option(
+    "--resample",
+    default="soxr_hq",
+    show_default=True,
+    callback=_resample,
+    help="Resampler to 16 kHz for log_mel_400: soxr_vhq/hq/mq/lq/qq, or a librosa res_type (fft, scipy, "
+    "polyphase; kaiser_best, which PATS used, and kaiser_fast need resampy; linear, "
+    "zero_order_hold and sinc_* need samplerate).",
+)
+@click.option(
+    "--shard-hours",
+    type=click.FloatRange(min=0, min_open=True),
+    default=1.0,
+    show_default=True,
+    help="Hours of intervals per shard file.",
+)
+def ingest(
+    raw: str,
+    out: str,
+    jobs: int | None,
+    executor: str,
+    strict: bool,
+    fps: float | None,
+    pattern: str,
+    min_detected: float,
+    resample: str,
+    shard_hours: float,
+) -> None:
     """Turn a raw corpus (OpenPose JSON, audio, word timings) into aligned HDF5 shards plus a manifest.
 
     RAW holds intervals.csv (the PATS interval table), optionally videos.csv (video_fn, fps), and the folders
@@ -243,9 +286,20 @@ def ingest(raw: str, out: str, jobs: int | None, executor: str, strict: bool, fp
     from pats.ingest import ingest as run
     from pats.raw import RawCorpusError
 
-    summary = _run("ingest", "intervals", run, (IngestError, RawCorpusError, ExecutorError), raw=raw, out=out,
-                   jobs=jobs, executor=executor, strict=strict, fps=fps, shard_seconds=shard_hours * 3600,
-                   settings=Settings(pattern=pattern, min_detected=min_detected, resample=resample))
+    summary = _run(
+        "ingest",
+        "intervals",
+        run,
+        (IngestError, RawCorpusError, ExecutorError),
+        raw=raw,
+        out=out,
+        jobs=jobs,
+        executor=executor,
+        strict=strict,
+        fps=fps,
+        shard_seconds=shard_hours * 3600,
+        settings=Settings(pattern=pattern, min_detected=min_detected, resample=resample),
+    )
     click.echo("\n".join(summary.lines()))
     for r in summary.rejects[:10]:
         click.echo(f"  rejected: {r.message()}")
@@ -256,20 +310,44 @@ def ingest(raw: str, out: str, jobs: int | None, executor: str, strict: bool, fp
 @main.command()
 @click.argument("out", type=click.Path(file_okay=False))
 @click.option("--speakers", type=click.IntRange(min=1), default=4, show_default=True, help="Number of speakers.")
-@click.option("--minutes", type=click.FloatRange(min=0, min_open=True), default=10.0, show_default=True,
-              help="Total minutes of intervals, over all speakers.")
+@click.option(
+    "--minutes",
+    type=click.FloatRange(min=0, min_open=True),
+    default=10.0,
+    show_default=True,
+    help="Total minutes of intervals, over all speakers.",
+)
 @click.option("--seed", type=int, default=0, show_default=True, help="Random seed: the same seed gives the same bytes.")
 @click.option("--styles", default=None, help="Comma-separated style presets, one per speaker (see docs/synth.md).")
 @click.option("--faults", is_flag=True, help="Add deliberately broken inputs, listed in OUT/faults.csv.")
 @click.option("--no-noise", is_flag=True, help="Write the clean pose: no jitter, drops, missed hands or extra people.")
-@click.option("--speech", type=click.Choice(SPEECH_SOURCES), default="synthetic", show_default=True,
-              help="Speech-like synthetic sound, or real speech from espeak-ng where it is installed.")
-@click.option("--coupling", type=click.FloatRange(0.0, 1.0), default=None,
-              help="Share of the gesture motion the audio determines, 0 to 1 (default: the calibrated value, "
-                   "see docs/synth.md); the rest moves alike but independently of the audio.")
+@click.option(
+    "--speech",
+    type=click.Choice(SPEECH_SOURCES),
+    default="synthetic",
+    show_default=True,
+    help="Speech-like synthetic sound, or real speech from espeak-ng where it is installed.",
+)
+@click.option(
+    "--coupling",
+    type=click.FloatRange(0.0, 1.0),
+    default=None,
+    help="Share of the gesture motion the audio determines, 0 to 1 (default: the calibrated value, "
+    "see docs/synth.md); the rest moves alike but independently of the audio.",
+)
 @click.option("--force", is_flag=True, help="Overwrite OUT if it already holds a corpus.")
-def synth(out: str, speakers: int, minutes: float, seed: int, styles: str | None, faults: bool, no_noise: bool,
-          speech: str, coupling: float | None, force: bool) -> None:
+def synth(
+    out: str,
+    speakers: int,
+    minutes: float,
+    seed: int,
+    styles: str | None,
+    faults: bool,
+    no_noise: bool,
+    speech: str,
+    coupling: float | None,
+    force: bool,
+) -> None:
     """Write a generated raw corpus with known speakers, styles and speech-driven gestures.
 
     OUT receives exactly the raw layout `pats ingest` reads (intervals.csv, videos.csv, keypoints/, audio/,
@@ -290,28 +368,48 @@ def synth(out: str, speakers: int, minutes: float, seed: int, styles: str | None
     names = _names(styles)
     unknown = [n for n in names or [] if n not in STYLE_PRESETS]
     if unknown:
-        raise click.BadParameter(f"unknown style(s) {', '.join(unknown)}; presets: {', '.join(STYLE_PRESETS)}",
-                                 param_hint="--styles")
+        raise click.BadParameter(
+            f"unknown style(s) {', '.join(unknown)}; presets: {', '.join(STYLE_PRESETS)}", param_hint="--styles"
+        )
     if names and _given("speakers") and speakers != len(names):
-        raise click.BadParameter(f"{len(names)} style(s) for {speakers} speakers; give one style per speaker, "
-                                 "or leave out --speakers", param_hint="--styles")
-    report = _run("synth", "videos", synthesize, (ValueError, RuntimeError), out=target, speakers=speakers,
-                  minutes=minutes, seed=seed, faults=faults, styles=names,
-                  noise=Noise.none() if no_noise else None, speech=speech,
-                  **({} if coupling is None else {"coupling": coupling}))
-    click.echo(f"wrote {out}: {len(report.speakers)} speakers ({', '.join(report.speakers)}), {report.n_videos} videos, "
-               f"{report.n_intervals} intervals, {report.n_frames} OpenPose frames, "
-               f"{report.audio_seconds / 60:.1f} min of {report.speech} audio, {report.n_faults} faults "
-               f"in {report.elapsed_s:.1f} s")
+        raise click.BadParameter(
+            f"{len(names)} style(s) for {speakers} speakers; give one style per speaker, or leave out --speakers",
+            param_hint="--styles",
+        )
+    report = _run(
+        "synth",
+        "videos",
+        synthesize,
+        (ValueError, RuntimeError),
+        out=target,
+        speakers=speakers,
+        minutes=minutes,
+        seed=seed,
+        faults=faults,
+        styles=names,
+        noise=Noise.none() if no_noise else None,
+        speech=speech,
+        **({} if coupling is None else {"coupling": coupling}),
+    )
+    click.echo(
+        f"wrote {out}: {len(report.speakers)} speakers ({', '.join(report.speakers)}), {report.n_videos} videos, "
+        f"{report.n_intervals} intervals, {report.n_frames} OpenPose frames, "
+        f"{report.audio_seconds / 60:.1f} min of {report.speech} audio, {report.n_faults} faults "
+        f"in {report.elapsed_s:.1f} s"
+    )
 
 
 @main.command(name="import")
 @click.argument("pats_dir", type=click.Path(exists=True, file_okay=False))
 @click.argument("out", type=click.Path(file_okay=False))
 @click.option("--speakers", default="all", show_default=True, help="Comma-separated speakers to import, or all.")
-@click.option("--float32", "float32", is_flag=True,
-              help="Round the float arrays to float32 (half the size; the release is float64). "
-                   "Default: keep the released dtypes, losslessly.")
+@click.option(
+    "--float32",
+    "float32",
+    is_flag=True,
+    help="Round the float arrays to float32 (half the size; the release is float64). "
+    "Default: keep the released dtypes, losslessly.",
+)
 def import_(pats_dir: str, out: str, speakers: str, float32: bool) -> None:
     """Turn a released PATS folder (processed/<speaker>/<id>.h5 + cmu_intervals_df.csv) into a corpus of shards.
 
@@ -330,25 +428,44 @@ def import_(pats_dir: str, out: str, speakers: str, float32: bool) -> None:
 
     if not (Path(pats_dir) / RELEASE_TABLE).is_file():
         what = "a pats corpus, not" if (Path(pats_dir) / CORPUS_JSON).is_file() else "not"
-        raise click.BadParameter(f"{pats_dir}: {what} a PATS release (no {RELEASE_TABLE}); give the released "
-                                 "folder holding it and processed/", param_hint="PATS_DIR")
+        raise click.BadParameter(
+            f"{pats_dir}: {what} a PATS release (no {RELEASE_TABLE}); give the released "
+            "folder holding it and processed/",
+            param_hint="PATS_DIR",
+        )
     _check_out(pats_dir, out, (CORPUS_JSON, SHARDS_DIR), "a pats corpus")
     names = "all" if speakers == "all" else _names(speakers)
-    summary = _run("import", "intervals", import_release, (ReleaseError, OSError, ValueError), pats_dir=pats_dir,
-                   out=out, speakers=names, float32=float32)
+    summary = _run(
+        "import",
+        "intervals",
+        import_release,
+        (ReleaseError, OSError, ValueError),
+        pats_dir=pats_dir,
+        out=out,
+        speakers=names,
+        float32=float32,
+    )
     click.echo("\n".join(summary.lines()))
 
 
 @main.command()
 @click.argument("corpus", type=click.Path(exists=True, file_okay=False))
 @click.argument("out", type=click.Path(file_okay=False))
-@click.option("--layout", type=click.Choice(EXPORT_LAYOUTS), default="pats", show_default=True,
-              help="The layout to write: pats, the released layout the original loader reads; parquet, one file "
-                   "per split for pandas and Hugging Face datasets (needs pyarrow: pip install 'pats[parquet]').")
+@click.option(
+    "--layout",
+    type=click.Choice(EXPORT_LAYOUTS),
+    default="pats",
+    show_default=True,
+    help="The layout to write: pats, the released layout the original loader reads; parquet, one file "
+    "per split for pandas and Hugging Face datasets (needs pyarrow: pip install 'pats[parquet]').",
+)
 @click.option("--speakers", default="all", show_default=True, help="Comma-separated speakers to export, or all.")
-@click.option("--keys", default=None,
-              help="With --layout parquet: comma-separated keys to write, e.g. pose/normalize,audio/log_mel_400 "
-                   "[every key the corpus holds].")
+@click.option(
+    "--keys",
+    default=None,
+    help="With --layout parquet: comma-separated keys to write, e.g. pose/normalize,audio/log_mel_400 "
+    "[every key the corpus holds].",
+)
 def export(corpus: str, out: str, layout: str, speakers: str, keys: str | None) -> None:
     """Write a corpus in the released PATS layout, so code written for the original loader reads it, or as
     Parquet files for pandas and the Hugging Face ecosystem.
@@ -370,8 +487,10 @@ def export(corpus: str, out: str, layout: str, speakers: str, keys: str | None) 
     from pats.shards import CORPUS_JSON
 
     if not (Path(corpus) / CORPUS_JSON).is_file() and not (Path(corpus) / RELEASE_TABLE).is_file():
-        raise click.BadParameter(f"{corpus}: not a pats corpus (no {CORPUS_JSON}); give a folder written by "
-                                 "`pats ingest` or `pats import`", param_hint="CORPUS")
+        raise click.BadParameter(
+            f"{corpus}: not a pats corpus (no {CORPUS_JSON}); give a folder written by `pats ingest` or `pats import`",
+            param_hint="CORPUS",
+        )
     names = "all" if speakers == "all" else _names(speakers)
     if layout == "parquet":
         from pats.parquet import PARQUET_FILES, ParquetError, write_parquet
@@ -380,18 +499,34 @@ def export(corpus: str, out: str, layout: str, speakers: str, keys: str | None) 
         wanted = None if keys is None else _names(keys) or []
         unknown = [k for k in wanted or [] if k not in KEYS]
         if unknown or wanted == []:
-            raise click.BadParameter(f"{', '.join(unknown) or 'none given'}: give keys out of {', '.join(KEYS)}",
-                                     param_hint="--keys")
+            raise click.BadParameter(
+                f"{', '.join(unknown) or 'none given'}: give keys out of {', '.join(KEYS)}", param_hint="--keys"
+            )
         _check_out(corpus, out, tuple(PARQUET_FILES.values()), "a parquet export")
-        parquet_summary = _run("export", "intervals", write_parquet, (ParquetError, ReleaseError, OSError, ValueError),
-                               source=corpus, out=out, speakers=names, keys=wanted)
+        parquet_summary = _run(
+            "export",
+            "intervals",
+            write_parquet,
+            (ParquetError, ReleaseError, OSError, ValueError),
+            source=corpus,
+            out=out,
+            speakers=names,
+            keys=wanted,
+        )
         click.echo("\n".join(parquet_summary.lines()))
         return
     if keys is not None:
         raise click.UsageError("--keys goes with --layout parquet; --layout pats writes every released key")
     _check_out(corpus, out, (RELEASE_TABLE, PROCESSED), "an exported release")
-    summary = _run("export", "intervals", write_release, (ReleaseError, OSError, ValueError), source=corpus,
-                   out=out, speakers=names)
+    summary = _run(
+        "export",
+        "intervals",
+        write_release,
+        (ReleaseError, OSError, ValueError),
+        source=corpus,
+        out=out,
+        speakers=names,
+    )
     click.echo("\n".join(summary.lines()))
 
 
@@ -443,51 +578,117 @@ class _TrainBar:
         eta = "ETA ?" if event["eta_s"] is None else f"ETA {_duration(event['eta_s'])}"
         if event["done"] >= event["total"]:
             eta = "done"
-        click.echo(f"grid {event['suite']}: {event['runs_done']}/{event['runs']} runs, {event['done']}/"
-                   f"{event['total']} training steps ({share}), {eta}", err=True)
+        click.echo(
+            f"grid {event['suite']}: {event['runs_done']}/{event['runs']} runs, {event['done']}/"
+            f"{event['total']} training steps ({share}), {eta}",
+            err=True,
+        )
 
     def close(self) -> None:
         self.bar.close()
 
 
 @main.command()
-@click.option("--model", "model_name", type=click.Choice(GENERATORS), default="mixstage", show_default=True,
-              help="The model to train and score.")
-@click.option("--suite", type=click.Choice(list(SUITES)), default=None,
-              help="Run a paper grid instead: table1 (2, 4, 8 speakers; all five models) or table2 (those sets "
-                   "and the four attribute pairs; MUNIT, StAGE, Mix-StAGE).")
+@click.option(
+    "--model",
+    "model_name",
+    type=click.Choice(GENERATORS),
+    default="mixstage",
+    show_default=True,
+    help="The model to train and score.",
+)
+@click.option(
+    "--suite",
+    type=click.Choice(list(SUITES)),
+    default=None,
+    help="Run a paper grid instead: table1 (2, 4, 8 speakers; all five models) or table2 (those sets "
+    "and the four attribute pairs; MUNIT, StAGE, Mix-StAGE).",
+)
 @click.option("--models", default=None, help="With --suite: comma-separated models [the table's own].")
 @click.option("--corpus", type=click.Path(exists=True, file_okay=False), required=True, help="An ingested corpus.")
-@click.option("--speakers", default=None, help="Comma-separated speaker set, e.g. corden,lec_cosmic (not with --suite).")
-@click.option("--preset", type=click.Choice(sorted(PRESET_SCALES)), default="cpu", show_default=True,
-              help="cpu: every width scaled down together; paper: the published widths.")
+@click.option(
+    "--speakers", default=None, help="Comma-separated speaker set, e.g. corden,lec_cosmic (not with --suite)."
+)
+@click.option(
+    "--preset",
+    type=click.Choice(sorted(PRESET_SCALES)),
+    default="cpu",
+    show_default=True,
+    help="cpu: every width scaled down together; paper: the published widths.",
+)
 @click.option("--seeds", default="0", show_default=True, help="Comma-separated training seeds.")
 @click.option("--steps", type=click.IntRange(min=1), default=1000, show_default=True, help="Training iterations.")
-@click.option("--device", default="cpu", show_default=True,
-              help="Where to train: cpu, cuda (the current GPU), cuda:N, or mps where torch has it.")
+@click.option(
+    "--device",
+    default="cpu",
+    show_default=True,
+    help="Where to train: cpu, cuda (the current GPU), cuda:N, or mps where torch has it.",
+)
 @click.option("--batch-size", type=click.IntRange(min=1), default=16, show_default=True)
 @click.option("--eval-every", type=click.IntRange(min=1), default=None, help="Dev evaluation interval [steps/10].")
-@click.option("--select", type=click.Choice(SELECT_KEYS), default=None,
-              help="Model selection on dev: lowest L1, highest PCK or lowest spatialNorm [l1; spatialNorm, the "
-                   "only one, under --protocol official].")
-@click.option("--protocol", type=click.Choice(PROTOCOLS), default="paper", show_default=True,
-              help="paper: 64-frame test windows, resampled audio, clean metrics, transfer to every other "
-                   "speaker. official: the official code's evaluation: strided audio, whole test intervals "
-                   "generated and scored as one call each (compat metrics), transfer to the next speaker, "
-                   "selection on dev spatialNorm (docs/bench.md, Protocols).")
-@click.option("--lr", type=click.FloatRange(min=0, min_open=True), default=None,
-              help="Learning rate of every optimiser [the model's own: 1e-4, the paper's, for 60k steps].")
-@click.option("--out", type=click.Path(file_okay=False), default="bench", show_default=True,
-              help="Run folder: checkpoints, results.json, results.csv, table.md. Re-running resumes.")
-@click.option("--truth", type=click.Path(exists=True, dir_okay=False), default=None,
-              help="The ground truth of a synthetic corpus (RAW/truth/truth.h5 of `pats synth`): adds the oracle "
-                   "control and the stroke-timing F1.")
-@click.option("--permutations", type=click.IntRange(min=1), default=199, show_default=True,
-              help="Re-pairings of audio and test intervals in the permutation test of audio use (smallest p: "
-                   "1 / (N + 1)).")
-def bench(model_name: str, suite: str | None, models: str | None, corpus: str, speakers: str | None, preset: str,
-          seeds: str, steps: int, device: str, batch_size: int, eval_every: int | None, select: str | None,
-          protocol: str, lr: float | None, out: str, truth: str | None, permutations: int) -> None:
+@click.option(
+    "--select",
+    type=click.Choice(SELECT_KEYS),
+    default=None,
+    help="Model selection on dev: lowest L1, highest PCK or lowest spatialNorm [l1; spatialNorm, the "
+    "only one, under --protocol official].",
+)
+@click.option(
+    "--protocol",
+    type=click.Choice(PROTOCOLS),
+    default="paper",
+    show_default=True,
+    help="paper: 64-frame test windows, resampled audio, clean metrics, transfer to every other "
+    "speaker. official: the official code's evaluation: strided audio, whole test intervals "
+    "generated and scored as one call each (compat metrics), transfer to the next speaker, "
+    "selection on dev spatialNorm (docs/bench.md, Protocols).",
+)
+@click.option(
+    "--lr",
+    type=click.FloatRange(min=0, min_open=True),
+    default=None,
+    help="Learning rate of every optimiser [the model's own: 1e-4, the paper's, for 60k steps].",
+)
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False),
+    default="bench",
+    show_default=True,
+    help="Run folder: checkpoints, results.json, results.csv, table.md. Re-running resumes.",
+)
+@click.option(
+    "--truth",
+    type=click.Path(exists=True, dir_okay=False),
+    default=None,
+    help="The ground truth of a synthetic corpus (RAW/truth/truth.h5 of `pats synth`): adds the oracle "
+    "control and the stroke-timing F1.",
+)
+@click.option(
+    "--permutations",
+    type=click.IntRange(min=1),
+    default=199,
+    show_default=True,
+    help="Re-pairings of audio and test intervals in the permutation test of audio use (smallest p: 1 / (N + 1)).",
+)
+def bench(
+    model_name: str,
+    suite: str | None,
+    models: str | None,
+    corpus: str,
+    speakers: str | None,
+    preset: str,
+    seeds: str,
+    steps: int,
+    device: str,
+    batch_size: int,
+    eval_every: int | None,
+    select: str | None,
+    protocol: str,
+    lr: float | None,
+    out: str,
+    truth: str | None,
+    permutations: int,
+) -> None:
     """Train, select on dev, and score a model with PCK, mode F1 (weighted and per-speaker macro),
     diversity, FID, beat consistency and (for multi-speaker models) style transfer, beside controls scored
     the same way: the mean pose, a random training window, the model driven by another interval's audio,
@@ -521,16 +722,28 @@ def bench(model_name: str, suite: str | None, models: str | None, corpus: str, s
     if suite is not None and models is not None:
         unknown = [m for m in _names(models) or [] if m not in GENERATORS]
         if unknown or not _names(models):
-            raise click.BadParameter(f"{', '.join(unknown) or 'none given'}: give models out of "
-                                     f"{', '.join(GENERATORS)}", param_hint="--models")
+            raise click.BadParameter(
+                f"{', '.join(unknown) or 'none given'}: give models out of {', '.join(GENERATORS)}",
+                param_hint="--models",
+            )
     try:
         check_device(device)
     except ValueError as exc:
         raise click.BadParameter(str(exc), param_hint="--device") from None
-    common: dict[str, Any] = dict(preset=preset, seeds=seed_list, steps=steps, device=device, out=out,
-                                  batch_size=batch_size, eval_every=eval_every, select=select,
-                                  model_settings={} if lr is None else {"lr": lr}, truth=truth,
-                                  permutations=permutations, protocol=protocol)
+    common: dict[str, Any] = dict(
+        preset=preset,
+        seeds=seed_list,
+        steps=steps,
+        device=device,
+        out=out,
+        batch_size=batch_size,
+        eval_every=eval_every,
+        select=select,
+        model_settings={} if lr is None else {"lr": lr},
+        truth=truth,
+        permutations=permutations,
+        protocol=protocol,
+    )
     report = None
     try:
         common["device"] = distributed.init_from_env(device)  # under torchrun: data-parallel, one device a rank
@@ -557,13 +770,20 @@ def bench(model_name: str, suite: str | None, models: str | None, corpus: str, s
 @main.command()
 @click.argument("run", type=click.Path(exists=True, file_okay=False))
 @click.option("--out", type=click.Path(file_okay=False), default=None, help="Where to write [RUN/render].")
-@click.option("--corpus", type=click.Path(exists=True, file_okay=False), default=None,
-              help="The corpus, if it moved since the run.")
-@click.option("--windows", type=click.IntRange(min=1), default=4, show_default=True,
-              help="Test windows to animate.")
+@click.option(
+    "--corpus",
+    type=click.Path(exists=True, file_okay=False),
+    default=None,
+    help="The corpus, if it moved since the run.",
+)
+@click.option("--windows", type=click.IntRange(min=1), default=4, show_default=True, help="Test windows to animate.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed for choosing the windows.")
-@click.option("--audio", type=click.Path(exists=True, file_okay=False), default=None,
-              help="The raw corpus folder that was ingested: the videos carry their windows' sound [silent videos].")
+@click.option(
+    "--audio",
+    type=click.Path(exists=True, file_okay=False),
+    default=None,
+    help="The raw corpus folder that was ingested: the videos carry their windows' sound [silent videos].",
+)
 def render(run: str, out: str | None, corpus: str | None, windows: int, seed: int, audio: str | None) -> None:
     """Pictures of a `pats bench` run: skeleton videos of ground truth beside the generated gestures (H.264,
     with each window's sound where --audio names the raw corpus), the style x content grid of style transfer
@@ -595,17 +815,25 @@ def _split_table(corpus: Corpus) -> str:
     table = corpus.summary()
     if not len(table):
         return "no intervals"
-    wide = table.pivot_table(index="speaker", columns="split", values=["intervals", "hours"], aggfunc="sum",
-                             fill_value=0)
+    wide = table.pivot_table(
+        index="speaker", columns="split", values=["intervals", "hours"], aggfunc="sum", fill_value=0
+    )
     return wide.to_string(float_format=lambda x: f"{x:.3f}")
 
 
 @main.command()
 @click.argument("corpus", type=click.Path(exists=True, file_okay=False))
-@click.option("--by", type=click.Choice(SPLIT_METHODS), default="predefined", show_default=True,
-              help="predefined: the interval table's dataset column; ratio: seeded, per speaker, whole videos; "
-                   "file: a CSV with columns interval_id, split.")
-@click.option("--ratios", default="0.7,0.1", show_default=True, help="Train and dev shares for --by ratio; test gets the rest.")
+@click.option(
+    "--by",
+    type=click.Choice(SPLIT_METHODS),
+    default="predefined",
+    show_default=True,
+    help="predefined: the interval table's dataset column; ratio: seeded, per speaker, whole videos; "
+    "file: a CSV with columns interval_id, split.",
+)
+@click.option(
+    "--ratios", default="0.7,0.1", show_default=True, help="Train and dev shares for --by ratio; test gets the rest."
+)
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed for --by ratio.")
 @click.option("--file", "list_file", type=click.Path(exists=True, dir_okay=False), help="The list for --by file.")
 @click.option("--speakers", default=None, help="Comma-separated speakers that must have data in every split.")
@@ -645,9 +873,12 @@ def split(corpus: str, by: str, ratios: str, seed: int, list_file: str | None, s
 
 @main.command()
 @click.argument("corpus", type=click.Path(exists=True, file_okay=False))
-@click.option("--card", is_flag=True,
-              help="Print a Markdown dataset card instead (Hugging Face front matter, speakers, splits, rejections, "
-                   "provenance digests, format, licence, citation); redirect it to a file, e.g. README.md.")
+@click.option(
+    "--card",
+    is_flag=True,
+    help="Print a Markdown dataset card instead (Hugging Face front matter, speakers, splits, rejections, "
+    "provenance digests, format, licence, citation); redirect it to a file, e.g. README.md.",
+)
 def info(corpus: str, card: bool) -> None:
     """Summarise an ingested corpus: intervals, hours and frames per speaker and split, and the rejections.
 
@@ -674,9 +905,11 @@ def info(corpus: str, card: bool) -> None:
     click.echo(table.to_string(index=False, float_format=lambda x: f"{x:.3f}") if len(table) else "no intervals")
     rejects = c.rejects
     m = c.manifest
-    click.echo(f"{len(m)} rows: {int((m.status == 'ok').sum())} complete, {int((m.status == 'partial').sum())} "
-               f"with a modality missing, {int((m.status == 'rejected').sum())} rejected; "
-               f"{len(rejects)} rejection(s) in rejects.csv")
+    click.echo(
+        f"{len(m)} rows: {int((m.status == 'ok').sum())} complete, {int((m.status == 'partial').sum())} "
+        f"with a modality missing, {int((m.status == 'rejected').sum())} rejected; "
+        f"{len(rejects)} rejection(s) in rejects.csv"
+    )
     for code, n in rejects["code"].value_counts().sort_index().items():
         click.echo(f"  {code}: {n}")
 
@@ -697,8 +930,11 @@ def validate(corpus: str) -> None:
     from pats.validate import validate as run
 
     if not any((Path(corpus) / name).exists() for name in (CORPUS_JSON, MANIFEST, SHARDS_DIR)):
-        raise click.BadParameter(f"{corpus}: not a pats corpus (no {CORPUS_JSON}, {MANIFEST} or {SHARDS_DIR}/); "
-                                 "give a folder written by `pats ingest` or `pats import`", param_hint="CORPUS")
+        raise click.BadParameter(
+            f"{corpus}: not a pats corpus (no {CORPUS_JSON}, {MANIFEST} or {SHARDS_DIR}/); "
+            "give a folder written by `pats ingest` or `pats import`",
+            param_hint="CORPUS",
+        )
     bar = _Bar("validate", "shards")
     try:
         report = run(corpus, progress=bar)

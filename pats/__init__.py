@@ -1,4 +1,5 @@
 """pats: a toolkit for co-speech gesture research on the PATS dataset."""
+
 from __future__ import annotations
 
 from typing import TYPE_CHECKING
@@ -17,5 +18,6 @@ def __getattr__(name: str) -> type[PATSDataset]:
     # The Dataset needs torch: import it on first use, so `import pats` stays light for ingest and the CLI.
     if name == "PATSDataset":
         from .dataset import PATSDataset
+
         return PATSDataset
     raise AttributeError(f"module 'pats' has no attribute {name!r}")

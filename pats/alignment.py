@@ -1,4 +1,5 @@
 """Alignment of the modalities on one time axis: pose frame times, source frames, word frames and tokens."""
+
 from __future__ import annotations
 
 import math

@@ -1,6 +1,7 @@
 """Files that appear under their names only when complete: written beside their final name as
 `.NAME.partial` and renamed into place, so a reader or a re-run never meets half a file (and
 `pats validate` reports a stray `.partial` left by a killed run)."""
+
 from __future__ import annotations
 
 import os

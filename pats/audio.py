@@ -1,4 +1,5 @@
 """Audio decoding and the PATS audio features: log_mel_400, log_mel_512 and the silence flags."""
+
 from __future__ import annotations
 
 import contextlib
@@ -132,9 +133,7 @@ def read_segment(
                 raise AudioError(f"{path}: file has no audio samples")
             s0 = round(start * sr)
             if s0 >= total:
-                raise AudioError(
-                    f"{path}: segment starts at {start:.3f} s but the file ends at {total / sr:.3f} s"
-                )
+                raise AudioError(f"{path}: segment starts at {start:.3f} s but the file ends at {total / sr:.3f} s")
             n = total - s0 if duration is None else round(duration * sr)
             pre = min(s0, round(MP3_PREROLL * sr)) if f.format == "MP3" else 0
             with _quiet_stderr() if f.format == "MP3" else contextlib.nullcontext():
@@ -145,9 +144,7 @@ def read_segment(
     except AudioError:
         raise
     except (sf.LibsndfileError, RuntimeError, OSError) as e:
-        raise AudioError(
-            f"{path}: cannot decode audio, not a supported format or corrupt (libsndfile: {e})"
-        ) from e
+        raise AudioError(f"{path}: cannot decode audio, not a supported format or corrupt (libsndfile: {e})") from e
     y = data[:, 0].copy() if data.shape[1] == 1 else data.mean(axis=1, dtype=np.float32)
     if len(y) < n:
         missing = n - len(y)
@@ -210,7 +207,12 @@ def _window(n: int, dtype: type = np.float32) -> np.ndarray:
 
 @lru_cache(maxsize=32)
 def _mel(
-    sr: int, n_fft: int, n_mels: int, fmin: float, fmax: float, norm: Literal["slaney"] | float | None,
+    sr: int,
+    n_fft: int,
+    n_mels: int,
+    fmin: float,
+    fmax: float,
+    norm: Literal["slaney"] | float | None,
     dtype: type = np.float32,
 ) -> scipy.sparse.csr_matrix:
     m = librosa.filters.mel(
@@ -260,10 +262,10 @@ def _log_mel_400_16k(y16: np.ndarray) -> np.ndarray:
         return out
     resolution = _F32_RESOLUTION_400 * _band_weight_400()
     # The 400-sample window sits centrally in each 512-sample frame, at offset 56.
-    frames = sliding_window_view(y16[(N_FFT_400 - WIN_400) // 2:], WIN_400)[::HOP_400][:n]
+    frames = sliding_window_view(y16[(N_FFT_400 - WIN_400) // 2 :], WIN_400)[::HOP_400][:n]
     dtype = np.float32
     for a in range(0, n, _CHUNK_400):
-        xw = frames[a:a + _CHUNK_400] * _window(WIN_400, dtype)
+        xw = frames[a : a + _CHUNK_400] * _window(WIN_400, dtype)
         m = (_mel_400(dtype) @ np.abs(scipy.fft.rfft(xw, n=N_FFT_400, axis=-1, workers=1)).T).T
         # By Parseval, the frame's L2 norm is the RMS of its 512-point spectrum.
         rms = np.sqrt(np.einsum("ij,ij->i", xw, xw))
@@ -273,7 +275,7 @@ def _log_mel_400_16k(y16: np.ndarray) -> np.ndarray:
             xw64 = frames[a + redo].astype(np.float64) * _window(WIN_400, np.float64)
             spec64 = np.abs(scipy.fft.rfft(xw64, n=N_FFT_400, axis=-1, workers=1))
             m[redo] = (_mel_400(np.float64) @ spec64.T).T
-        out[a:a + len(m)] = m
+        out[a : a + len(m)] = m
         # Band-limited audio needs float64 nearly everywhere: skip the float32 pass while it does.
         dtype = np.float64 if unresolved.mean() > 0.5 else np.float32
     out[out == 0] = 1e-6
@@ -294,7 +296,7 @@ def _frames_512(y: np.ndarray, n: int) -> list[tuple[int, np.ndarray]]:
     tail_starts = 512 * np.arange(last_inner + 1, n) - 1024 - (len(y) - 4096)
     return [
         (0, sliding_window_view(head, 2048)[:1024:512]),
-        (2, sliding_window_view(y, 2048)[::512][:last_inner - 1]),
+        (2, sliding_window_view(y, 2048)[::512][: last_inner - 1]),
         (last_inner + 1, sliding_window_view(tail, 2048)[tail_starts]),
     ]
 
@@ -312,11 +314,11 @@ def log_mel_512(y: np.ndarray, sr: int) -> np.ndarray:
     for first, frames in _frames_512(y, n):
         for a in range(0, len(frames), _CHUNK_512):
             k = min(_CHUNK_512, len(frames) - a)
-            np.multiply(frames[a:a + k], win, out=xw[:k])
+            np.multiply(frames[a : a + k], win, out=xw[:k])
             spec = scipy.fft.rfft(xw[:k], axis=-1, workers=1)
             np.square(spec.real, out=power[:k])
             power[:k] += np.square(spec.imag, out=im2[:k])
-            out[first + a:first + a + k] = (mel @ power[:k].T).T
+            out[first + a : first + a + k] = (mel @ power[:k].T).T
     out[out == 0] = 1e-10
     return _finite(np.log(out, out=out))
 
@@ -326,14 +328,14 @@ def _subframe_energy(y16: np.ndarray, starts: np.ndarray, k: int) -> np.ndarray:
     e = np.zeros((len(starts), k))
     offsets = SILENCE_SUBFRAME * np.arange(k + 1)
     for a in range(0, len(starts), 1024):
-        s = starts[a:a + 1024]
+        s = starts[a : a + 1024]
         lo, hi = s[0], s[-1] + offsets[-1]
         seg = y16[lo:hi]
         c = np.zeros(hi - lo + 1)
-        np.cumsum(np.square(seg, dtype=np.float64), out=c[1:len(seg) + 1])
-        c[len(seg) + 1:] = c[len(seg)]
+        np.cumsum(np.square(seg, dtype=np.float64), out=c[1 : len(seg) + 1])
+        c[len(seg) + 1 :] = c[len(seg)]
         edges = c[(s - lo)[:, None] + offsets]
-        e[a:a + 1024] = np.diff(edges, axis=1) / SILENCE_SUBFRAME
+        e[a : a + 1024] = np.diff(edges, axis=1) / SILENCE_SUBFRAME
     return e
 
 
@@ -376,7 +378,7 @@ def feature_params() -> dict:
         "implementation": {
             "code": "pats.audio",
             "arithmetic": "float32 scipy.fft and sparse mel; log_mel_400 frames that float32 cannot "
-                          "resolve are recomputed in float64",
+            "resolve are recomputed in float64",
             "mp3_preroll_s": MP3_PREROLL,
         },
         "versions": {

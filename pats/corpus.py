@@ -1,4 +1,5 @@
 """Reading an ingested corpus: the manifest, the rejects, and any array of any interval."""
+
 from __future__ import annotations
 
 import hashlib
@@ -30,8 +31,9 @@ def read_manifest(path: str | os.PathLike) -> pd.DataFrame:
     import pandas as pd  # imported on first use: `import pats` and `from pats import PATSDataset` stay light
 
     numeric = [c for c in shards.MANIFEST_COLUMNS if c not in _TEXT_COLUMNS]
-    df = pd.read_csv(path, dtype={c: str for c in _TEXT_COLUMNS}, keep_default_na=False,
-                     na_values={c: [""] for c in numeric})
+    df = pd.read_csv(
+        path, dtype={c: str for c in _TEXT_COLUMNS}, keep_default_na=False, na_values={c: [""] for c in numeric}
+    )
     for col in shards.MANIFEST_COLUMNS:  # a group added since the corpus was made: empty everywhere
         if col not in df.columns and col.endswith(("_offset", "_length")):
             df[col] = 0
@@ -65,8 +67,7 @@ class _ChunkReader:
     @staticmethod
     def usable(ds: h5py.Dataset) -> bool:
         """Whether the raw chunk bytes are the values: chunked, no filters, a plain numeric dtype."""
-        return (ds.chunks is not None and not ds._filters and ds.dtype.kind in "fiub"
-                and ds.chunks[1:] == ds.shape[1:])
+        return ds.chunks is not None and not ds._filters and ds.dtype.kind in "fiub" and ds.chunks[1:] == ds.shape[1:]
 
     def read(self, a: int, b: int) -> np.ndarray:
         """Rows [a, b) as a new array: the exact bytes of each chunk the rows touch (chunks hold whole rows)."""
@@ -92,13 +93,13 @@ class _ChunkReader:
         fd, preadv = self.fd, os.preadv
         if one.all():
             for slot, b in zip(slots, byte.tolist()):
-                if preadv(fd, [flat[slot * size:(slot + 1) * size]], b) != size:
+                if preadv(fd, [flat[slot * size : (slot + 1) * size]], b) != size:
                     raise OSError(f"short read at byte {b} (a truncated file?)")
             return
         for slot, b, whole, r in zip(slots, byte.tolist(), one.tolist(), first.tolist()):
             if not whole:
                 out[slot] = self.read(r, r + n)
-            elif preadv(fd, [flat[slot * size:(slot + 1) * size]], b) != size:
+            elif preadv(fd, [flat[slot * size : (slot + 1) * size]], b) != size:
                 raise OSError(f"short read at byte {b} (a truncated file?)")
 
     def close(self) -> None:
@@ -155,8 +156,9 @@ class IntervalSource:
         """The dtype `read` gives for `key`."""
         raise NotImplementedError
 
-    def read_batch(self, interval_ids: list[str], key: str, starts: np.ndarray, out: np.ndarray,
-                   slots: Sequence[int] | None = None) -> None:
+    def read_batch(
+        self, interval_ids: list[str], key: str, starts: np.ndarray, out: np.ndarray, slots: Sequence[int] | None = None
+    ) -> None:
         """Rows [starts[i], starts[i] + out.shape[1]) of `key` of interval_ids[i] into out[slots[i]] (slots:
         default 0, 1, ...), cast to out's dtype. Every row asked for must exist. Read window by window here;
         the readers override it with faster forms."""
@@ -176,8 +178,11 @@ class IntervalSource:
         """Intervals, hours and pose frames per speaker and split, with a modality missing counted apart."""
         ok = self.manifest[self.manifest["status"] != "rejected"]
         table = ok.groupby(["speaker", "split"]).agg(
-            intervals=("interval_id", "size"), hours=("duration", lambda d: d.sum() / 3600),
-            frames=("n_frames", "sum"), partial=("status", lambda s: int((s == "partial").sum())))
+            intervals=("interval_id", "size"),
+            hours=("duration", lambda d: d.sum() / 3600),
+            frames=("n_frames", "sum"),
+            partial=("status", lambda s: int((s == "partial").sum())),
+        )
         return table.reset_index()
 
     def close(self) -> None:
@@ -214,7 +219,8 @@ class Corpus(IntervalSource):
         ok = self.manifest.loc[list(self._rows.values())]
         # Where each interval's groups lie, as plain tuples: a pandas row lookup per read costs ~50 us.
         columns = [ok["shard"].to_numpy(), ok["missing"].to_numpy()] + [
-            ok[f"{g}_{k}"].to_numpy(np.int64) for g in shards.GROUPS for k in ("offset", "length")]
+            ok[f"{g}_{k}"].to_numpy(np.int64) for g in shards.GROUPS for k in ("offset", "length")
+        ]
         self._spans = {iid: tuple(col[i] for col in columns) for i, iid in enumerate(ok["interval_id"])}
         self._in_shard: dict[str, list[str]] = {}
         for iid, span in self._spans.items():
@@ -224,10 +230,16 @@ class Corpus(IntervalSource):
         self._shard_names = sorted(self._in_shard)
         number = {name: i for i, name in enumerate(self._shard_names)}
         self._shard_of = np.array([number[name] for name in ok["shard"]], np.int64)
-        self._offset = np.stack([columns[2 + 2 * g] for g in range(len(shards.GROUPS))], axis=1) if len(ok) else \
-            np.zeros((0, len(shards.GROUPS)), np.int64)
-        self._length = np.stack([columns[3 + 2 * g] for g in range(len(shards.GROUPS))], axis=1) if len(ok) else \
-            np.zeros((0, len(shards.GROUPS)), np.int64)
+        self._offset = (
+            np.stack([columns[2 + 2 * g] for g in range(len(shards.GROUPS))], axis=1)
+            if len(ok)
+            else np.zeros((0, len(shards.GROUPS)), np.int64)
+        )
+        self._length = (
+            np.stack([columns[3 + 2 * g] for g in range(len(shards.GROUPS))], axis=1)
+            if len(ok)
+            else np.zeros((0, len(shards.GROUPS)), np.int64)
+        )
         self._dtypes: dict[str, np.dtype] | None = None
 
     @property
@@ -274,12 +286,16 @@ class Corpus(IntervalSource):
             records = shards.read_shard_index(h5)[1]
         except (OSError, KeyError, ValueError) as exc:
             raise CorpusError(f"{where} cannot be read ({exc}); {again}") from None
-        stored = {r["interval_id"]: tuple(r[f"{g}_{k}"] for g in shards.GROUPS for k in ("offset", "length"))
-                  for r in records if r.get("status") != "rejected"}
+        stored = {
+            r["interval_id"]: tuple(r[f"{g}_{k}"] for g in shards.GROUPS for k in ("offset", "length"))
+            for r in records
+            if r.get("status") != "rejected"
+        }
         if any(stored.get(iid) != self._spans[iid][2:] for iid in self._in_shard.get(name, [])):
             h5.close()
-            raise CorpusError(f"{where} no longer holds the intervals of the manifest read when the corpus was "
-                              f"opened; {again}")
+            raise CorpusError(
+                f"{where} no longer holds the intervals of the manifest read when the corpus was opened; {again}"
+            )
         return h5
 
     def _reader(self, shard: str, key: str) -> _ChunkReader | None:
@@ -308,8 +324,10 @@ class Corpus(IntervalSource):
         if length == 0 and shards.MODALITY[group] in str(span[1]).split(";"):
             raise CorpusError(f"interval {interval_id!r} has no {shards.MODALITY[group]} (see rejects.csv)")
         if length == 0 and group in shards.OPTIONAL_GROUPS:
-            raise CorpusError(f"{self.path}: interval {interval_id!r} has no {key} (ingest does not compute it; "
-                              "a corpus imported from the PATS release has it)")
+            raise CorpusError(
+                f"{self.path}: interval {interval_id!r} has no {key} (ingest does not compute it; "
+                "a corpus imported from the PATS release has it)"
+            )
         stop = length if stop is None else min(stop, length)
         start = min(max(start, 0), stop)
         self._same_process()
@@ -322,8 +340,9 @@ class Corpus(IntervalSource):
             return np.array(ds.asstr()[window], dtype=str)
         return ds[window]
 
-    def read_batch(self, interval_ids: list[str], key: str, starts: np.ndarray, out: np.ndarray,
-                   slots: Sequence[int] | None = None) -> None:
+    def read_batch(
+        self, interval_ids: list[str], key: str, starts: np.ndarray, out: np.ndarray, slots: Sequence[int] | None = None
+    ) -> None:
         """Rows [starts[i], starts[i] + out.shape[1]) of `key` of interval_ids[i] into out[slots[i]] (out
         C-contiguous; slots: default 0, 1, ...), cast to out's dtype: one read a window from the shard file.
         Every row asked for must exist."""
@@ -340,8 +359,10 @@ class Corpus(IntervalSource):
         bad = (starts < 0) | (starts + n > length)
         if bad.any():
             j = int(np.flatnonzero(bad)[0])
-            raise CorpusError(f"{self.path}: rows {starts[j]}-{starts[j] + n} of {key} of {interval_ids[j]!r} "
-                              f"asked for, it has {length[j]}")
+            raise CorpusError(
+                f"{self.path}: rows {starts[j]}-{starts[j] + n} of {key} of {interval_ids[j]!r} "
+                f"asked for, it has {length[j]}"
+            )
         self._same_process()
         first = self._offset[p, g] + starts
         to_slot = np.arange(len(p)) if slots is None else np.asarray(slots, np.int64)
@@ -356,7 +377,7 @@ class Corpus(IntervalSource):
             if reader is None:
                 ds = self._file(name)[key]
                 for slot, r in zip(to.tolist(), rows.tolist()):
-                    out[slot] = ds[r:r + n]
+                    out[slot] = ds[r : r + n]
             elif reader.dtype == out.dtype:
                 reader.read_many(rows, n, out, to.tolist())
             else:

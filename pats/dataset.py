@@ -70,6 +70,7 @@ window's span in video time, s), `idx` (the window's index k in its interval).
 a lossless import of it), unless `dtype=` asks for another float dtype (then every float key, silence too).
 The original's `style` is the id repeated per frame, float64; ours is one int64 per item.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -113,12 +114,19 @@ if TYPE_CHECKING:  # pandas is imported when a dataset is built: `from pats impo
 
 MODES: tuple[str, ...] = ("time", "resample", "strided")
 #: The original loader's nominal rates (`fs_map`), used by the "strided" mode only.
-FS_MAP: dict[str, int] = {"audio/log_mel_400": int(16.52 * 1000 / HOP_400),
-                          "audio/log_mel_512": int(45.6 * 1000 / HOP_512)}
+FS_MAP: dict[str, int] = {
+    "audio/log_mel_400": int(16.52 * 1000 / HOP_400),
+    "audio/log_mel_512": int(45.6 * 1000 / HOP_512),
+}
 #: Added to the variance in the z-normalisation (x - mean) / sqrt(var + EPS).
 EPS = 1e-8
-_TORCH_DTYPES = {np.dtype(np.float16): torch.float16, np.dtype(np.float32): torch.float32,
-                 np.dtype(np.float64): torch.float64, np.dtype(np.int64): torch.int64, np.dtype(np.uint8): torch.uint8}
+_TORCH_DTYPES = {
+    np.dtype(np.float16): torch.float16,
+    np.dtype(np.float32): torch.float32,
+    np.dtype(np.float64): torch.float64,
+    np.dtype(np.int64): torch.int64,
+    np.dtype(np.uint8): torch.uint8,
+}
 
 
 def _float_dtype(dtype: DTypeLike | torch.dtype | None) -> np.dtype | None:
@@ -131,12 +139,15 @@ def _float_dtype(dtype: DTypeLike | torch.dtype | None) -> np.dtype | None:
     except TypeError:
         out = None
     if out is None or out not in _TORCH_DTYPES or out.kind != "f":
-        raise ValueError(f"dtype must be None (the stored dtype) or a float dtype (float32, float64, float16, "
-                         f"as numpy, torch or a string), not {dtype!r}")
+        raise ValueError(
+            f"dtype must be None (the stored dtype) or a float dtype (float32, float64, float16, "
+            f"as numpy, torch or a string), not {dtype!r}"
+        )
     return out
 
 
 # ------------------------------------------------------------------------------------------- dataset
+
 
 def _drop_columns(drop_joints: str | Iterable[int] | None) -> tuple[tuple[int, ...], np.ndarray]:
     if isinstance(drop_joints, str):
@@ -153,8 +164,13 @@ def _drop_columns(drop_joints: str | Iterable[int] | None) -> tuple[tuple[int, .
 
 
 #: The small per-window arrays of a batch besides the modalities, and their dtypes.
-_SMALL = (("style", np.int64), ("speaker_id", np.int64), ("meta/start", np.float64), ("meta/end", np.float64),
-          ("meta/idx", np.int64))
+_SMALL = (
+    ("style", np.int64),
+    ("speaker_id", np.int64),
+    ("meta/start", np.float64),
+    ("meta/end", np.float64),
+    ("meta/idx", np.int64),
+)
 #: Batches a DataLoader worker keeps in its shared-memory ring: its prefetch (2 by default), the batches the
 #: main process holds (the current and the one before), and a margin; more in flight fall back to fresh memory.
 RING_SLOTS = 6
@@ -258,8 +274,9 @@ def _lease(memory: np.ndarray, flags: np.ndarray, slot: int) -> ctypes.Array[cty
     return lease
 
 
-def _receive(token: str, pid: int, slot: int, memory: tuple[torch.Tensor, torch.Tensor] | None, layout: list,
-             rest: dict) -> dict:
+def _receive(
+    token: str, pid: int, slot: int, memory: tuple[torch.Tensor, torch.Tensor] | None, layout: list, rest: dict
+) -> dict:
     """A batch from a DataLoader worker's ring, unpickled in the main process (see `_SlotBatch`): its
     tensors are views of the slot's shared memory, and the slot is the worker's again when they are gone."""
     if token not in _RINGS:
@@ -272,15 +289,17 @@ def _receive(token: str, pid: int, slot: int, memory: tuple[torch.Tensor, torch.
         _RINGS[token] = (pid, flag_tensor.numpy(), _RINGS[token][2])
     _, flags, buffers = _RINGS[token]
     if flags is None or slot not in buffers:
-        raise RuntimeError("a batch of a DataLoader worker refers to shared memory this process never received "
-                           "(batches of PATSDataset workers are unpacked in the process that started the workers)")
+        raise RuntimeError(
+            "a batch of a DataLoader worker refers to shared memory this process never received "
+            "(batches of PATSDataset workers are unpacked in the process that started the workers)"
+        )
     # numpy's stubs before Python 3.12 name the buffer types, ctypes arrays not among them
     root = np.frombuffer(_lease(buffers[slot], flags, slot), np.uint8)  # type: ignore[call-overload]
     out = dict(rest)
     meta = dict(rest.get("meta", {}))
     for name, offset, shape, dtype in layout:
         dtype = np.dtype(dtype)
-        t = torch.from_numpy(root[offset:offset + math.prod(shape) * dtype.itemsize].view(dtype).reshape(shape))
+        t = torch.from_numpy(root[offset : offset + math.prod(shape) * dtype.itemsize].view(dtype).reshape(shape))
         if name.startswith("meta/"):
             meta[name[5:]] = t
         else:
@@ -297,7 +316,7 @@ def _unpack(buffer: torch.Tensor, flags: torch.Tensor, slot: int, layout: list, 
         tdtype = _TORCH_DTYPES[np.dtype(dtype)]
         nbytes = math.prod(shape) * np.dtype(dtype).itemsize
         t = torch.empty(shape, dtype=tdtype)
-        t.copy_(buffer[offset:offset + nbytes].view(tdtype).view(shape))
+        t.copy_(buffer[offset : offset + nbytes].view(tdtype).view(shape))
         if name.startswith("meta/"):
             meta[name[5:]] = t
         else:
@@ -307,8 +326,9 @@ def _unpack(buffer: torch.Tensor, flags: torch.Tensor, slot: int, layout: list, 
     return out
 
 
-def _allocate(dataset: PATSDataset,
-              layout: list[tuple[str, tuple[int, ...], np.dtype]]) -> tuple[dict[str, np.ndarray], dict]:
+def _allocate(
+    dataset: PATSDataset, layout: list[tuple[str, tuple[int, ...], np.dtype]]
+) -> tuple[dict[str, np.ndarray], dict]:
     """The arrays of a batch (numpy views of its tensors) and the batch dict holding the tensors: private
     memory, or in a DataLoader worker one slot of its ring (fresh shared tensors when every slot is in flight)."""
     offsets, total = [], 0
@@ -327,7 +347,7 @@ def _allocate(dataset: PATSDataset,
     for (name, shape, dtype), offset in zip(layout, offsets):
         if taken:
             nbytes = math.prod(shape) * np.dtype(dtype).itemsize
-            t = taken[1][offset:offset + nbytes].view(_TORCH_DTYPES[np.dtype(dtype)]).view(shape)
+            t = taken[1][offset : offset + nbytes].view(_TORCH_DTYPES[np.dtype(dtype)]).view(shape)
             a = t.numpy()
         else:
             t, a = _new_tensor(shape, dtype, shared=get_worker_info() is not None)
@@ -339,8 +359,9 @@ def _allocate(dataset: PATSDataset,
     if taken:
         slot_batch = cast(_SlotBatch, batch)  # made one above, as `taken` is a slot of the worker's ring
         slot_batch.ring, slot_batch.slot, slot_batch.buffer = cast(_Ring, ring), taken[0], taken[1]
-        slot_batch.layout = [(name, offset, shape, np.dtype(dtype).str)
-                             for (name, shape, dtype), offset in zip(layout, offsets)]
+        slot_batch.layout = [
+            (name, offset, shape, np.dtype(dtype).str) for (name, shape, dtype), offset in zip(layout, offsets)
+        ]
     return arrays, batch
 
 
@@ -371,8 +392,13 @@ class _Items(Sequence):
             b, meta = self.batch, self.batch["meta"]
             item = {key: b[key][j] for key in self._keys}
             item["style"], item["speaker_id"] = b["style"][j], b["speaker_id"][j]
-            item["meta"] = {"interval_id": meta["interval_id"][j], "speaker": meta["speaker"][j],
-                            "start": float(meta["start"][j]), "end": float(meta["end"][j]), "idx": int(meta["idx"][j])}
+            item["meta"] = {
+                "interval_id": meta["interval_id"][j],
+                "speaker": meta["speaker"][j],
+                "start": float(meta["start"][j]),
+                "end": float(meta["end"][j]),
+                "idx": int(meta["idx"][j]),
+            }
             self._made[j] = item
         return item
 
@@ -408,12 +434,21 @@ class PATSDataset(Dataset):
                 key in it. `text/tokens` are int64 either way.
     """
 
-    def __init__(self, source: str | os.PathLike | Source, speakers: str | Iterable[str] = "all",
-                 split: str | Iterable[str] | None = "train", modalities: str | Iterable[str] = DEFAULT_MODALITIES,
-                 window: int = 64, hop: int | None = None, drop_joints: str | Iterable[int] | None = (),
-                 audio: str = "time", in_memory: bool = False,
-                 stats: Mapping[str, tuple[ArrayLike, ArrayLike]] | str | None = None, time: float | None = None,
-                 dtype: DTypeLike | torch.dtype | None = None):
+    def __init__(
+        self,
+        source: str | os.PathLike | Source,
+        speakers: str | Iterable[str] = "all",
+        split: str | Iterable[str] | None = "train",
+        modalities: str | Iterable[str] = DEFAULT_MODALITIES,
+        window: int = 64,
+        hop: int | None = None,
+        drop_joints: str | Iterable[int] | None = (),
+        audio: str = "time",
+        in_memory: bool = False,
+        stats: Mapping[str, tuple[ArrayLike, ArrayLike]] | str | None = None,
+        time: float | None = None,
+        dtype: DTypeLike | torch.dtype | None = None,
+    ):
         if audio not in MODES:
             raise ValueError(f"audio must be one of {', '.join(MODES)}, not {audio!r}")
         window = int(window)
@@ -445,8 +480,13 @@ class PATSDataset(Dataset):
                 raise ValueError(f"stats must be None, a dict or 'train', not {stats!r}")
             from .stats import compute_stats  # the statistics module builds on this one
 
-            stats = compute_stats(self.source, self.speakers, self.modalities, split="train",
-                                  window=window if audio != "strided" else self.window)
+            stats = compute_stats(
+                self.source,
+                self.speakers,
+                self.modalities,
+                split="train",
+                window=window if audio != "strided" else self.window,
+            )
         self.stats = stats
         self._norm = {}
         for key, (mean, var) in (stats or {}).items():
@@ -472,8 +512,7 @@ class PATSDataset(Dataset):
             have = np.flatnonzero(sel.length[key] > 0)
             if len(have):  # a source without dtype(): the dtype of what it reads
                 stored = np.asarray(self.source.read(sel.src_id[have[0]], key, 0, 1)).dtype
-        return stored if stored is not None and stored in _TORCH_DTYPES and stored.kind == "f" \
-            else np.dtype(np.float32)
+        return stored if stored is not None and stored in _TORCH_DTYPES and stored.kind == "f" else np.dtype(np.float32)
 
     # -------------------------------------------------------------------------------- windows
     def _strided(self, key: str) -> tuple[int, int, int]:
@@ -534,11 +573,17 @@ class PATSDataset(Dataset):
         u, k = self._win_unit, self._win_k.astype(np.int64)
         sel = self._sel
         s = k * self._pose_step
-        return pd.DataFrame({
-            "interval_id": sel.iid[u], "speaker": np.asarray(self.speakers, object)[sel.style[u]],
-            "style": sel.style[u], "idx": k, "start_frame": s,
-            "start": sel.start[u] + s / FPS, "end": sel.start[u] + (s + self.window) / FPS,
-        })
+        return pd.DataFrame(
+            {
+                "interval_id": sel.iid[u],
+                "speaker": np.asarray(self.speakers, object)[sel.style[u]],
+                "style": sel.style[u],
+                "idx": k,
+                "start_frame": s,
+                "start": sel.start[u] + s / FPS,
+                "end": sel.start[u] + (s + self.window) / FPS,
+            }
+        )
 
     @property
     def shapes(self) -> dict[str, tuple]:
@@ -600,8 +645,10 @@ class PATSDataset(Dataset):
         if self.audio == "time":
             sizes = self._n_time[key][u]
             if len(sizes) and (sizes != sizes[0]).any():
-                raise ValueError(f"the windows of this batch hold different numbers of {key} rows (audio at several "
-                                 f"sample rates: {sorted(set(sel.sr[u].tolist()))} Hz); use audio='resample'")
+                raise ValueError(
+                    f"the windows of this batch hold different numbers of {key} rows (audio at several "
+                    f"sample rates: {sorted(set(sel.sr[u].tolist()))} Hz); use audio='resample'"
+                )
             n = int(sizes[0]) if len(sizes) else 0
             return n, n, 1, sel.first_at_many(u, key, s / FPS)
         return self.window, self.window, 1, None
@@ -723,9 +770,13 @@ class PATSDataset(Dataset):
         s = k * self._pose_step
         item["style"] = torch.tensor(style, dtype=torch.int64)
         item["speaker_id"] = torch.tensor(self.speaker_ids[style], dtype=torch.int64)
-        item["meta"] = {"interval_id": str(sel.iid[u]), "speaker": self.speakers[style],
-                        "start": float(sel.start[u] + s / FPS),
-                        "end": float(sel.start[u] + (s + self.window) / FPS), "idx": k}
+        item["meta"] = {
+            "interval_id": str(sel.iid[u]),
+            "speaker": self.speakers[style],
+            "start": float(sel.start[u] + s / FPS),
+            "end": float(sel.start[u] + (s + self.window) / FPS),
+            "idx": k,
+        }
         return item
 
     def batch(self, indices: ArrayLike) -> dict:
@@ -735,16 +786,18 @@ class PATSDataset(Dataset):
     #: The collate function for batches read by `__getitems__` (see `loader`).
     collate = staticmethod(collate)
 
-    def loader(self, batch_size: int | None = 32, shuffle: bool = False, num_workers: int = 0,
-               **kwargs: Any) -> DataLoader:
+    def loader(
+        self, batch_size: int | None = 32, shuffle: bool = False, num_workers: int = 0, **kwargs: Any
+    ) -> DataLoader:
         """A DataLoader over this dataset that reads whole batches and passes them on without copies:
         `collate`, and with workers persistent ones (not restarted every epoch). Other keyword arguments
         (sampler, batch_sampler, pin_memory, seed generator ...) go to the DataLoader."""
         if "batch_sampler" in kwargs:
             batch_size = 1  # the DataLoader's default; the batch sampler makes the batches
         kwargs.setdefault("persistent_workers", num_workers > 0)
-        return DataLoader(self, batch_size=batch_size, shuffle=shuffle, num_workers=num_workers,
-                          collate_fn=collate, **kwargs)
+        return DataLoader(
+            self, batch_size=batch_size, shuffle=shuffle, num_workers=num_workers, collate_fn=collate, **kwargs
+        )
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
@@ -765,5 +818,7 @@ class PATSDataset(Dataset):
         return np.asarray(x) / inv + mean
 
     def __repr__(self) -> str:
-        return (f"PATSDataset({len(self)} windows of {self.window} frames, speakers={self.speakers}, "
-                f"split={self.split!r}, audio={self.audio!r}, modalities={list(self.modalities)})")
+        return (
+            f"PATSDataset({len(self)} windows of {self.window} frames, speakers={self.speakers}, "
+            f"split={self.split!r}, audio={self.audio!r}, modalities={list(self.modalities)})"
+        )

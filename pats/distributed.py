@@ -18,6 +18,7 @@ RNG (coin flips, noise) and the global torch RNG (re-seeded from (seed, step)) a
 on every rank; after it the floating-point buffers (BatchNorm running statistics) and the logged losses
 are averaged. BatchNorm normalises with per-rank batch statistics (``SyncBatchNorm`` has no CPU kernel).
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -136,7 +137,7 @@ def _check_same(values: Sequence[float], what: str) -> None:
     here = torch.tensor(values, dtype=torch.float64, device=_device())
     both = torch.cat([here, -here])
     dist.all_reduce(both, op=dist.ReduceOp.MAX)
-    if not torch.allclose(both[:len(values)], -both[len(values):], rtol=0, atol=0, equal_nan=True):
+    if not torch.allclose(both[: len(values)], -both[len(values) :], rtol=0, atol=0, equal_nan=True):
         raise RuntimeError(f"rank {rank()}: {what} differs between the ranks")
 
 
@@ -156,8 +157,10 @@ def replicate(model: GANModel, batch_size: int) -> Callable[[dict], dict]:
     if n == 1:
         return model.train_step
     if batch_size % n:
-        raise ValueError(f"batch size {batch_size} is not a multiple of the {n} ranks: each rank takes an "
-                         "equal share of every global batch")
+        raise ValueError(
+            f"batch size {batch_size} is not a multiple of the {n} ranks: each rank takes an "
+            "equal share of every global batch"
+        )
     for t in model.state_dict().values():
         dist.broadcast(t, 0)
     model.replica = (rank(), n)  # its per-window noise: this rank's rows of the global batch's draw
@@ -167,8 +170,10 @@ def replicate(model: GANModel, batch_size: int) -> Callable[[dict], dict]:
     rng = getattr(model, "_rng", None)
 
     def step(batch: dict) -> dict:
-        _check_same([_crc(torch.get_rng_state())] + ([_crc(rng.get_state())] if rng is not None else []),
-                    "the RNG state (the D/G coin flip)")
+        _check_same(
+            [_crc(torch.get_rng_state())] + ([_crc(rng.get_state())] if rng is not None else []),
+            "the RNG state (the D/G coin flip)",
+        )
         logs = model.train_step(batch)
         with torch.no_grad():
             for b in buffers:

@@ -5,6 +5,7 @@ items, with a bounded number of jobs in flight, and a worker's exception is rais
 workers read the raw corpus themselves, so its path must name the same files on every worker (a shared
 filesystem), and they must have this package installed.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -54,8 +55,10 @@ class WorkerDied(ExecutorError):
 
     def __init__(self, pid: int, exitcode: int | None):
         how = f"signal {-exitcode}" if exitcode is not None and exitcode < 0 else f"exit code {exitcode}"
-        super().__init__(f"a worker process died (pid {pid}, {how}: killed, or out of memory); finished shards "
-                         "are kept, re-run to resume")
+        super().__init__(
+            f"a worker process died (pid {pid}, {how}: killed, or out of memory); finished shards "
+            "are kept, re-run to resume"
+        )
 
 
 def dask_address(executor: str) -> str | None:
@@ -72,8 +75,9 @@ def dask_address(executor: str) -> str | None:
     try:
         import distributed  # noqa: F401
     except ImportError:
-        raise ExecutorError(f"executor {executor!r} needs the 'distributed' package "
-                            "(pip install 'pats[dask]')") from None
+        raise ExecutorError(
+            f"executor {executor!r} needs the 'distributed' package (pip install 'pats[dask]')"
+        ) from None
     return f"tcp://{parts.netloc}"
 
 
@@ -107,7 +111,8 @@ class _Workers:
                 ours, theirs = ctx.Pipe(duplex=True)
                 # typeshed: get_context(str) is a BaseContext, which lacks Process (every real context has it)
                 proc = ctx.Process(  # type: ignore[attr-defined]
-                    target=_serve, args=(theirs, [ours, *self.conns], init, initargs), daemon=True)
+                    target=_serve, args=(theirs, [ours, *self.conns], init, initargs), daemon=True
+                )
                 proc.start()
                 theirs.close()  # now only the worker holds its end: its death is an end of file here
                 self.procs.append(proc)
@@ -286,8 +291,9 @@ def dask_map(address: str, init: Callable, initargs: tuple) -> Iterator[Callable
         client.close()
 
 
-def _ordered(client: Client, address: str, window: int, fn: Callable, items: Iterable, key: str,
-             state: Future) -> Iterator:
+def _ordered(
+    client: Client, address: str, window: int, fn: Callable, items: Iterable, key: str, state: Future
+) -> Iterator:
     from distributed import KilledWorker
 
     pending: deque = deque()
@@ -296,8 +302,10 @@ def _ordered(client: Client, address: str, window: int, fn: Callable, items: Ite
         try:
             return pending.popleft().result()
         except KilledWorker as exc:
-            raise ExecutorError(f"{address}: a job killed its dask worker on every try ({exc}); finished shards "
-                                "are kept, re-run to resume") from None
+            raise ExecutorError(
+                f"{address}: a job killed its dask worker on every try ({exc}); finished shards "
+                "are kept, re-run to resume"
+            ) from None
 
     for item in items:
         # pure=False: never a result cached by the cluster from an earlier run on files that may have changed
@@ -309,8 +317,9 @@ def _ordered(client: Client, address: str, window: int, fn: Callable, items: Ite
 
 
 @contextmanager
-def executor_map(executor: Executor | Client, init: Callable, initargs: tuple,
-                 name: str = "the dask client") -> Iterator[Callable[[Callable, Iterable], Iterator]]:
+def executor_map(
+    executor: Executor | Client, init: Callable, initargs: tuple, name: str = "the dask client"
+) -> Iterator[Callable[[Callable, Iterable], Iterator]]:
     """An ordered map over an executor the caller made and keeps: a `concurrent.futures.Executor` (threads
     or processes) or a dask `distributed.Client` (`name`: what its errors call it); each of its workers runs
     init(*initargs) once, before its first job. The executor is not shut down here."""
@@ -331,8 +340,10 @@ def check_executor(executor: object) -> None:
     """Raise ExecutorError unless `executor` can run jobs: an object with a `submit` (a concurrent.futures
     Executor, a dask Client)."""
     if not callable(getattr(executor, "submit", None)):
-        raise ExecutorError(f"executor {executor!r}: expected 'local', dask://HOST:PORT, a concurrent.futures "
-                            "Executor or a dask distributed Client")
+        raise ExecutorError(
+            f"executor {executor!r}: expected 'local', dask://HOST:PORT, a concurrent.futures "
+            "Executor or a dask distributed Client"
+        )
 
 
 def is_dask_client(executor: object) -> TypeIs[Client]:

@@ -1,4 +1,5 @@
 """Per-interval extraction: one interval's raw files (OpenPose JSON, audio, words) into aligned arrays."""
+
 from __future__ import annotations
 
 import os
@@ -96,9 +97,14 @@ def _pose(task: Task, raw: Path, settings: Settings, reject: _Rejector, sources:
     numbers = index.numbers[positions.start : positions.stop]
     expected = core_hi - core_lo
     if not ((numbers >= core_lo) & (numbers < core_hi)).any():
-        reject("pose", folder, "keypoints_missing",
-               f"no frame files for source frames {core_lo}-{core_hi - 1} ({task.start:.3f}-{task.end:.3f} s "
-               f"at {task.fps:g} fps) matching {settings.pattern!r}", "interval rejected")
+        reject(
+            "pose",
+            folder,
+            "keypoints_missing",
+            f"no frame files for source frames {core_lo}-{core_hi - 1} ({task.start:.3f}-{task.end:.3f} s "
+            f"at {task.fps:g} fps) matching {settings.pattern!r}",
+            "interval rejected",
+        )
         return None
     crc = 0  # CRC-32 over every frame file's name and bytes: cheap next to parsing, enough to see a change
     # The time axis holds every source frame number of the range, not only those with a file: a frame number
@@ -116,20 +122,29 @@ def _pose(task: Task, raw: Path, settings: Settings, reject: _Rejector, sources:
             reject("pose", os.path.relpath(path, raw), "json_invalid", str(exc).split(": ", 1)[-1], "frame dropped")
             kp = nobody
         people[int(index.numbers[i]) - lo] = kp
-    sources.append({"role": "keypoints", "path": folder, "frames": [int(numbers[0]), int(numbers[-1])],
-                    "crc32": f"{crc:08x}"})
+    sources.append(
+        {"role": "keypoints", "path": folder, "frames": [int(numbers[0]), int(numbers[-1])], "crc32": f"{crc:08x}"}
+    )
     tracked = openpose.track_speaker(people)
     core = (frames >= core_lo) & (frames < core_hi)
     seen = int((tracked[core, :, 2].max(axis=1) > 0).sum())
     if seen < settings.min_detected * expected or seen == 0:
-        reason = (f"nobody is detected in any of the {expected} frames" if seen == 0 else
-                  f"a person is detected in only {seen} of {expected} frames, fewer than {settings.min_detected:.0%}")
+        reason = (
+            f"nobody is detected in any of the {expected} frames"
+            if seen == 0
+            else f"a person is detected in only {seen} of {expected} frames, fewer than {settings.min_detected:.0%}"
+        )
         reject("pose", folder, "no_person", reason, "interval rejected")
         return None
     for j, name in ((sk.NECK, "neck"), (sk.RSHOULDER, "right shoulder")):
         if not (tracked[:, j, 2] > 0).any():
-            reject("pose", folder, "pose_unusable", f"the {name} is never detected, so the pose cannot be "
-                   "normalised", "interval rejected")
+            reject(
+                "pose",
+                folder,
+                "pose_unusable",
+                f"the {name} is never detected, so the pose cannot be normalised",
+                "interval rejected",
+            )
             return None
     times = frames / task.fps
     filled = pose.fill_missing(times, tracked)
@@ -139,21 +154,29 @@ def _pose(task: Task, raw: Path, settings: Settings, reject: _Rejector, sources:
     return {"pose/data": data, "pose/normalize": pose.normalize(data), "pose/confidence": conf}
 
 
-def _audio(task: Task, raw: Path, settings: Settings, n: int, reject: _Rejector, sources: list,
-           record: dict) -> dict | None:
+def _audio(
+    task: Task, raw: Path, settings: Settings, n: int, reject: _Rejector, sources: list, record: dict
+) -> dict | None:
     if task.audio is None:
-        reject("audio", "", "audio_missing", f"no audio file audio/{task.interval_id}.* or audio/{task.video}.*",
-               "modality missing")
+        reject(
+            "audio",
+            "",
+            "audio_missing",
+            f"no audio file audio/{task.interval_id}.* or audio/{task.video}.*",
+            "modality missing",
+        )
         return None
     path = raw / task.audio.path
     try:
         y, sr = audio.read_segment(path, task.audio.offset, task.duration)
-        sources.append({"role": "audio", "path": task.audio.path, "offset": task.audio.offset,
-                        "crc32": file_digest(path)})
+        sources.append(
+            {"role": "audio", "path": task.audio.path, "offset": task.audio.offset, "crc32": file_digest(path)}
+        )
         out = audio.features(y, sr, n, alignment.FPS, settings.resample)
     except (audio.AudioError, OSError) as exc:
-        reject("audio", task.audio.path, "audio_undecodable", str(exc).replace(str(path) + ": ", ""),
-               "modality missing")
+        reject(
+            "audio", task.audio.path, "audio_undecodable", str(exc).replace(str(path) + ": ", ""), "modality missing"
+        )
         return None
     record["audio_sr"] = sr
     return out
@@ -166,23 +189,33 @@ def _text(task: Task, raw: Path, n: int, reject: _Rejector, sources: list) -> di
         path = raw / task.transcript.path
         try:
             transcript = read_transcript(path)
-            sources.append({"role": "transcript", "path": task.transcript.path, "offset": task.transcript.offset,
-                            "crc32": file_digest(path)})
+            sources.append(
+                {
+                    "role": "transcript",
+                    "path": task.transcript.path,
+                    "offset": task.transcript.offset,
+                    "crc32": file_digest(path),
+                }
+            )
         except (transcripts.TranscriptError, OSError) as exc:
             code = exc.code if isinstance(exc, transcripts.TranscriptError) else transcripts.UNREADABLE
             reject("text", task.transcript.path, code, str(exc).replace(str(path) + ": ", ""), "modality missing")
             return None
         words = transcript.words
         for warning in transcript.warnings:  # read on a guess: recorded, nothing dropped
-            reject("text", task.transcript.path, warning.code, warning.message.replace(str(path) + ": ", ""),
-                   "warning")
+            reject("text", task.transcript.path, warning.code, warning.message.replace(str(path) + ": ", ""), "warning")
         if task.transcript.per_interval:
             bad = (words.start < -WORD_TOLERANCE) | (words.end > task.duration + WORD_TOLERANCE)
             if bad.any():
                 i = int(np.argmax(bad))
-                reject("text", task.transcript.path, "words_out_of_range",
-                       f"{int(bad.sum())} word(s) lie outside the interval's 0-{task.duration:.3f} s, e.g. "
-                       f"{str(words.word[i])!r} at {words.start[i]:.3f}-{words.end[i]:.3f} s", "modality missing")
+                reject(
+                    "text",
+                    task.transcript.path,
+                    "words_out_of_range",
+                    f"{int(bad.sum())} word(s) lie outside the interval's 0-{task.duration:.3f} s, e.g. "
+                    f"{str(words.word[i])!r} at {words.start[i]:.3f}-{words.end[i]:.3f} s",
+                    "modality missing",
+                )
                 return None
         else:
             words = words.select_by_end(task.start, task.end).shifted(-task.start)
@@ -201,8 +234,13 @@ def _frames_collide(task: Task, raw: Path, settings: Settings, reject: _Rejector
     try:
         openpose.index_frames(raw / task.keypoints, settings.pattern)  # cached: _pose gets the same index
     except openpose.FrameCollisionError as exc:
-        reject("pose", task.keypoints, exc.code, str(exc).replace(str(raw / task.keypoints) + ": ", ""),
-               "interval rejected")
+        reject(
+            "pose",
+            task.keypoints,
+            exc.code,
+            str(exc).replace(str(raw / task.keypoints) + ": ", ""),
+            "interval rejected",
+        )
         return True
     except openpose.OpenPoseError:
         pass  # reported by _pose
@@ -219,9 +257,19 @@ def extract(task: Task, raw: Path, settings: Settings) -> Extracted:
     sources: list[dict] = []
     n = alignment.n_pose_frames(task.duration)
     record = {
-        "row": task.row, "interval_id": task.interval_id, "speaker": task.speaker, "video": task.video,
-        "dataset": task.dataset, "split": task.dataset, "start": task.start, "end": task.end,
-        "duration": task.duration, "fps_source": task.fps, "n_frames": n, "audio_sr": 0, "sources": sources,
+        "row": task.row,
+        "interval_id": task.interval_id,
+        "speaker": task.speaker,
+        "video": task.video,
+        "dataset": task.dataset,
+        "split": task.dataset,
+        "start": task.start,
+        "end": task.end,
+        "duration": task.duration,
+        "fps_source": task.fps,
+        "n_frames": n,
+        "audio_sr": 0,
+        "sources": sources,
         "table_row": task.table_row,
     }
     arrays: dict[str, np.ndarray] = {}
@@ -231,8 +279,10 @@ def extract(task: Task, raw: Path, settings: Settings) -> Extracted:
     else:
         arrays.update(pose_arrays)
         missing = []
-        for modality, part in (("audio", _audio(task, raw, settings, n, reject, sources, record)),
-                               ("text", _text(task, raw, n, reject, sources))):
+        for modality, part in (
+            ("audio", _audio(task, raw, settings, n, reject, sources, record)),
+            ("text", _text(task, raw, n, reject, sources)),
+        ):
             if part is None:
                 missing.append(modality)
             else:

@@ -1,4 +1,5 @@
 """Ingest: a raw corpus into HDF5 shards plus a manifest, in parallel, resumable, deterministic."""
+
 from __future__ import annotations
 
 import hashlib
@@ -33,10 +34,23 @@ SHARD_SECONDS = 3600.0
 
 #: The resamplers to 16 kHz that Settings.resample takes (soxr's qualities, librosa's res_type values), each
 #: with the package it needs beyond the install, if any.
-RESAMPLERS = {"soxr_vhq": None, "soxr_hq": None, "soxr_mq": None, "soxr_lq": None, "soxr_qq": None,
-              "fft": None, "scipy": None, "polyphase": None, "kaiser_best": "resampy", "kaiser_fast": "resampy",
-              "linear": "samplerate", "zero_order_hold": "samplerate", "sinc_best": "samplerate",
-              "sinc_medium": "samplerate", "sinc_fastest": "samplerate"}
+RESAMPLERS = {
+    "soxr_vhq": None,
+    "soxr_hq": None,
+    "soxr_mq": None,
+    "soxr_lq": None,
+    "soxr_qq": None,
+    "fft": None,
+    "scipy": None,
+    "polyphase": None,
+    "kaiser_best": "resampy",
+    "kaiser_fast": "resampy",
+    "linear": "samplerate",
+    "zero_order_hold": "samplerate",
+    "sinc_best": "samplerate",
+    "sinc_medium": "samplerate",
+    "sinc_fastest": "samplerate",
+}
 
 
 class IngestError(RuntimeError):
@@ -49,8 +63,10 @@ def check_resample(name: str) -> str:
         raise IngestError(f"resample {name!r}: give one of {', '.join(RESAMPLERS)}")
     package = RESAMPLERS[name]
     if package is not None and importlib.util.find_spec(package) is None:
-        raise IngestError(f"resample {name!r} needs the {package!r} package, which is not installed "
-                          f"(pip install {package}); the default 'soxr_hq' needs nothing extra")
+        raise IngestError(
+            f"resample {name!r} needs the {package!r} package, which is not installed "
+            f"(pip install {package}); the default 'soxr_hq' needs nothing extra"
+        )
     return name
 
 
@@ -58,10 +74,15 @@ def check_out(raw: Path, out: Path) -> None:
     """IngestError where ``out`` cannot take the corpus: RAW itself, or a folder holding files but no corpus."""
     if out.exists() and out.resolve() == raw.resolve():
         raise IngestError(f"{out}: OUT is the raw corpus itself; give a new folder for the corpus")
-    if out.is_dir() and any(out.iterdir()) and not ((out / shards.SHARDS_DIR).is_dir()
-                                                    or (out / shards.CORPUS_JSON).is_file()):
-        raise IngestError(f"{out}: holds files but no pats corpus; give a new or empty folder, or the corpus "
-                          "of an interrupted run to resume it")
+    if (
+        out.is_dir()
+        and any(out.iterdir())
+        and not ((out / shards.SHARDS_DIR).is_dir() or (out / shards.CORPUS_JSON).is_file())
+    ):
+        raise IngestError(
+            f"{out}: holds files but no pats corpus; give a new or empty folder, or the corpus "
+            "of an interrupted run to resume it"
+        )
 
 
 @dataclass
@@ -100,8 +121,9 @@ class Summary:
         ]
 
 
-def write_corpus_files(out: Path, rows: list[dict], rejects: list[Reject], vocab: Vocabulary,
-                       info: dict) -> pd.DataFrame:
+def write_corpus_files(
+    out: Path, rows: list[dict], rejects: list[Reject], vocab: Vocabulary, info: dict
+) -> pd.DataFrame:
     """manifest.csv, rejects.csv, vocab.txt and corpus.json of a finished run, from its shard records.
 
     An earlier `pats split` assignment (and its provenance) is kept for the intervals still present.
@@ -117,8 +139,14 @@ def write_corpus_files(out: Path, rows: list[dict], rejects: list[Reject], vocab
     vocab.save(out / shards.VOCAB)
     shards.write_csv_atomic(rejects_table(rejects), out / shards.REJECTS)
     shards.write_csv_atomic(manifest, out / shards.MANIFEST)
-    info = {"format": "pats-corpus", "schema_version": shards.SCHEMA_VERSION, "pats_version": __version__,
-            "vocab_digest": vocab.digest(), "intervals": int((manifest["status"] != "rejected").sum()), **info}
+    info = {
+        "format": "pats-corpus",
+        "schema_version": shards.SCHEMA_VERSION,
+        "pats_version": __version__,
+        "vocab_digest": vocab.digest(),
+        "intervals": int((manifest["status"] != "rejected").sum()),
+        **info,
+    }
     if kept_split and (out / shards.CORPUS_JSON).is_file():
         earlier = json.loads((out / shards.CORPUS_JSON).read_text(encoding="utf-8")).get("split")
         if earlier:
@@ -173,7 +201,8 @@ def _work(task: Task) -> Extracted:
     if "text/words/word" in arrays:
         ids = _STATE["vocab"].ids(arrays["text/words/word"].tolist())
         arrays["text/tokens"] = alignment.frame_tokens(
-            ids, arrays["text/words/start_frame"], arrays["text/words/end_frame"], result.record["n_frames"])
+            ids, arrays["text/words/start_frame"], arrays["text/words/end_frame"], result.record["n_frames"]
+        )
     result.record["checksums"] = {key: shards.checksum(a) for key, a in arrays.items()}
     return result
 
@@ -186,8 +215,14 @@ def _words_of(path: str) -> list[str]:
 
 
 @contextmanager
-def _mapper(jobs: int, raw: Path, settings: Settings, vocab: Vocabulary | None = None,
-            dask: str | None = None, user: Executor | Client | None = None) -> Iterator[Callable]:
+def _mapper(
+    jobs: int,
+    raw: Path,
+    settings: Settings,
+    vocab: Vocabulary | None = None,
+    dask: str | None = None,
+    user: Executor | Client | None = None,
+) -> Iterator[Callable]:
     """An ordered map: over the caller's executor `user`, or the workers of the dask scheduler `dask`, else
     in this process for one job, else over a pool of `jobs` worker processes."""
     args = (str(raw), settings, None if vocab is None else vocab.words)
@@ -224,10 +259,17 @@ def _reusable(shard_dir: Path, digests: dict[str, str]) -> dict[str, list[dict]]
     return dict(sorted(records.items()))
 
 
-def ingest(raw: str | os.PathLike, out: str | os.PathLike, jobs: int | None = None, strict: bool = False,
-           settings: Settings | None = None, fps: float | None = None, shard_seconds: float = SHARD_SECONDS,
-           progress: Callable[[int, int], None] | None = None,
-           executor: str | Executor | Client = "local") -> Summary:
+def ingest(
+    raw: str | os.PathLike,
+    out: str | os.PathLike,
+    jobs: int | None = None,
+    strict: bool = False,
+    settings: Settings | None = None,
+    fps: float | None = None,
+    shard_seconds: float = SHARD_SECONDS,
+    progress: Callable[[int, int], None] | None = None,
+    executor: str | Executor | Client = "local",
+) -> Summary:
     """Ingest the raw corpus `raw` into the corpus folder `out`; re-running resumes where a run stopped.
 
     executor: "local" (`jobs` processes here), "dask://HOST:PORT" (a dask.distributed scheduler whose
@@ -278,8 +320,9 @@ def ingest(raw: str | os.PathLike, out: str | os.PathLike, jobs: int | None = No
         writer = None
         try:
             for name, group in pending:
-                writer = shards.ShardWriter(shard_dir / name, {"plan_digest": digests[name], "params": params,
-                                                               "pats_version": __version__})
+                writer = shards.ShardWriter(
+                    shard_dir / name, {"plan_digest": digests[name], "params": params, "pats_version": __version__}
+                )
                 stored = []
                 for _ in group:
                     result = next(results)
@@ -295,8 +338,9 @@ def ingest(raw: str | os.PathLike, out: str | os.PathLike, jobs: int | None = No
                 records[name] = stored
                 summary.shards_written += 1
         except OSError as exc:
-            raise IngestError(f"{out}: writing a shard failed ({exc}); finished shards are kept, "
-                              "re-run to resume") from None
+            raise IngestError(
+                f"{out}: writing a shard failed ({exc}); finished shards are kept, re-run to resume"
+            ) from None
         finally:
             if writer is not None:
                 writer.abort()
@@ -304,16 +348,34 @@ def ingest(raw: str | os.PathLike, out: str | os.PathLike, jobs: int | None = No
     rows: list[dict[str, Any]] = [dict(r, shard=name) for name, recs in records.items() for r in recs]
     for r in row_rejects:
         rec = corpus.table.iloc[r.row]
-        rows.append({"row": r.row, "interval_id": r.interval_id, "speaker": rec["speaker"].strip(),
-                     "video": video_key(rec["video_fn"].strip()), "dataset": rec.get("dataset", "").strip(),
-                     "split": rec.get("dataset", "").strip(), "status": "rejected", "missing": "pose;audio;text",
-                     "shard": ""})
-    all_rejects = sorted(row_rejects + [Reject(**d) for rec in rows for d in rec.get("rejects", [])],
-                         key=lambda r: (r.row, r.modality, r.file))
+        rows.append(
+            {
+                "row": r.row,
+                "interval_id": r.interval_id,
+                "speaker": rec["speaker"].strip(),
+                "video": video_key(rec["video_fn"].strip()),
+                "dataset": rec.get("dataset", "").strip(),
+                "split": rec.get("dataset", "").strip(),
+                "status": "rejected",
+                "missing": "pose;audio;text",
+                "shard": "",
+            }
+        )
+    all_rejects = sorted(
+        row_rejects + [Reject(**d) for rec in rows for d in rec.get("rejects", [])],
+        key=lambda r: (r.row, r.modality, r.file),
+    )
     try:
-        manifest = write_corpus_files(out, rows, all_rejects, vocab, {
-            "source_table": corpus.table_path.name, "params": params, "shards": [name for name, _ in plan]})
+        manifest = write_corpus_files(
+            out,
+            rows,
+            all_rejects,
+            vocab,
+            {"source_table": corpus.table_path.name, "params": params, "shards": [name for name, _ in plan]},
+        )
     except OSError as exc:
-        raise IngestError(f"{out}: writing the manifest failed ({exc}); the shards are kept, re-run to finish") from None
+        raise IngestError(
+            f"{out}: writing the manifest failed ({exc}); the shards are kept, re-run to finish"
+        ) from None
     summary.count(manifest, all_rejects, t0)
     return summary

@@ -20,6 +20,7 @@ number of rows along axis 0 (windows of an (N, T, 104) array, frames of a (F, 10
 order (:func:`pck`, :func:`mode_labels`, and the expressiveness metrics :func:`spatial`,
 :func:`spatial_norm`, :func:`energy`, :func:`power`).
 """
+
 from __future__ import annotations
 
 import operator
@@ -43,6 +44,7 @@ if TYPE_CHECKING:  # torch is imported only where a metric needs it
 
     class _ProbaModel(Protocol):
         def predict_proba(self, x: torch.Tensor) -> torch.Tensor: ...
+
 
 #: The 48 joints Mix-StAGE evaluates: every joint except the neck, nose and eyes.
 KEPT_JOINTS: tuple[int, ...] = tuple(j for j in range(sk.N_JOINTS) if j not in sk.MIXSTAGE_MASK)
@@ -95,8 +97,10 @@ def _call_sizes(n: int, sizes: npt.ArrayLike | None = None, batch_size: int | No
 
 # --------------------------------------------------------------------------------------------------- PCK
 
-def _pck_frame_hits(pred: np.ndarray, gt: np.ndarray, alphas: Sequence[float], joints: np.ndarray,
-                    mixstage: bool) -> np.ndarray:
+
+def _pck_frame_hits(
+    pred: np.ndarray, gt: np.ndarray, alphas: Sequence[float], joints: np.ndarray, mixstage: bool
+) -> np.ndarray:
     """Per alpha and frame, the hit rate over ``joints``: (len(alphas), frames)."""
     p, g = _xy(pred), _xy(gt)
     d = np.sqrt(((p[:, :, joints] - g[:, :, joints]) ** 2).sum(1))  # (frames, J)
@@ -109,14 +113,20 @@ def _pck_frame_hits(pred: np.ndarray, gt: np.ndarray, alphas: Sequence[float], j
     return np.asarray(out)
 
 
-def _pck_hits(pred: np.ndarray, gt: np.ndarray, alphas: Sequence[float], joints: np.ndarray,
-              mixstage: bool) -> np.ndarray:
+def _pck_hits(
+    pred: np.ndarray, gt: np.ndarray, alphas: Sequence[float], joints: np.ndarray, mixstage: bool
+) -> np.ndarray:
     """Per alpha, the mean hit rate over frames and ``joints`` of one call: (len(alphas),)."""
     return _pck_frame_hits(pred, gt, alphas, joints, mixstage).mean(1)
 
 
-def pck_frames(pred: PoseLike, gt: PoseLike, alpha: float | Iterable[float] = (0.1, 0.2),
-               joints: Sequence[int] | np.ndarray | None = None, compat: str | None = None) -> np.ndarray:
+def pck_frames(
+    pred: PoseLike,
+    gt: PoseLike,
+    alpha: float | Iterable[float] = (0.1, 0.2),
+    joints: Sequence[int] | np.ndarray | None = None,
+    compat: str | None = None,
+) -> np.ndarray:
     """Per-frame PCK (the mean over ``alpha`` of the frame's hit rate over ``joints``), shape ``pred.shape[:-1]``.
 
     The mean of the result is ``pck(pred, gt, ...)["pck"]`` (clean definition); per-interval sums of it feed
@@ -126,14 +136,21 @@ def pck_frames(pred: PoseLike, gt: PoseLike, alpha: float | Iterable[float] = (0
         raise ValueError(f"pred {p.shape} and gt {g.shape} differ")
     # np.isscalar is typed as a TypeGuard, which narrows neither branch to what `alpha` is there
     alphas = (cast(float, alpha),) if np.isscalar(alpha) else tuple(cast("Iterable[float]", alpha))
-    hits = _pck_frame_hits(p.reshape(-1, sk.N_FEATURES), g.reshape(-1, sk.N_FEATURES), alphas, _joints(joints),
-                           _compat(compat))
+    hits = _pck_frame_hits(
+        p.reshape(-1, sk.N_FEATURES), g.reshape(-1, sk.N_FEATURES), alphas, _joints(joints), _compat(compat)
+    )
     return hits.mean(0).reshape(p.shape[:-1])
 
 
-def pck(pred: PoseLike, gt: PoseLike, alpha: float | Iterable[float] = (0.1, 0.2),
-        joints: Sequence[int] | np.ndarray | None = None, compat: str | None = None, batch_size: int | None = None,
-        sizes: npt.ArrayLike | None = None) -> dict[str, float]:
+def pck(
+    pred: PoseLike,
+    gt: PoseLike,
+    alpha: float | Iterable[float] = (0.1, 0.2),
+    joints: Sequence[int] | np.ndarray | None = None,
+    compat: str | None = None,
+    batch_size: int | None = None,
+    sizes: npt.ArrayLike | None = None,
+) -> dict[str, float]:
     """Percentage of correct keypoints, in [0, 1].
 
     For frame f and joint j, ``d = ||ŷ_fj - y_fj||_2`` in shoulder-normalised pixels, root-relative (neck at
@@ -170,7 +187,7 @@ def pck(pred: PoseLike, gt: PoseLike, alpha: float | Iterable[float] = (0.1, 0.2
     meter, meter_n = 0.0, 0.0
     start = 0
     for size in _call_sizes(len(p), sizes, batch_size):
-        cp, cg = p[start:start + size], g[start:start + size]
+        cp, cg = p[start : start + size], g[start : start + size]
         start += size
         n = cp.reshape(-1, sk.N_FEATURES).shape[0] * len(j)
         total += _pck_hits(cp, cg, alphas, j, mixstage) * n
@@ -185,8 +202,10 @@ def pck(pred: PoseLike, gt: PoseLike, alpha: float | Iterable[float] = (0.1, 0.2
 
 # ------------------------------------------------------------------------------------------ mode F1
 
-def mode_labels(pose: PoseLike, priors: Priors, compat: str | None = None,
-                sizes: npt.ArrayLike | None = None) -> np.ndarray:
+
+def mode_labels(
+    pose: PoseLike, priors: Priors, compat: str | None = None, sizes: npt.ArrayLike | None = None
+) -> np.ndarray:
     """Per-frame mode labels: the nearest k-means centre of ``priors`` (a ``pats.models.priors.Priors``, e.g.
     from ``compute_priors(..., M=8)``, or the released caches via ``read_priors``) by squared Euclidean
     distance on the priors' features of the 48 kept joints: pose + velocity + speed (240-d) by default, pose +
@@ -219,7 +238,7 @@ def mode_labels(pose: PoseLike, priors: Priors, compat: str | None = None,
         a = a[None]
     out, start = [], 0
     for size in calls:
-        out.append(priors.labels(a[start:start + size].reshape(1, -1, a.shape[-1])).ravel())
+        out.append(priors.labels(a[start : start + size].reshape(1, -1, a.shape[-1])).ravel())
         start += size
     return np.concatenate(out).reshape(shape)
 
@@ -269,8 +288,9 @@ def _average(average: str) -> str:
     return average
 
 
-def mode_f1(pred_labels: npt.ArrayLike, gt_labels: npt.ArrayLike, n_classes: int | None = None,
-            average: str = "weighted") -> float:
+def mode_f1(
+    pred_labels: npt.ArrayLike, gt_labels: npt.ArrayLike, n_classes: int | None = None, average: str = "weighted"
+) -> float:
     """F1 of predicted vs GT mode labels, support-weighted (``f1_score(average="weighted")``, the paper's) or
     macro.
 
@@ -296,12 +316,19 @@ def _frame_groups(groups: npt.ArrayLike, n_frames: int, frames_per_window: int, 
         return grp
     if frames_per_window > 0 and grp.size * frames_per_window == n_frames:
         return np.repeat(grp, frames_per_window)
-    raise ValueError(f"{name}: groups has {grp.size} labels; expected one per window "
-                     f"({n_frames // max(frames_per_window, 1)}) or one per frame ({n_frames})")
+    raise ValueError(
+        f"{name}: groups has {grp.size} labels; expected one per window "
+        f"({n_frames // max(frames_per_window, 1)}) or one per frame ({n_frames})"
+    )
 
 
-def mode_f1_by_group(pred_labels: npt.ArrayLike, gt_labels: npt.ArrayLike, groups: npt.ArrayLike,
-                     n_classes: int | None = None, average: str = "macro") -> float:
+def mode_f1_by_group(
+    pred_labels: npt.ArrayLike,
+    gt_labels: npt.ArrayLike,
+    groups: npt.ArrayLike,
+    n_classes: int | None = None,
+    average: str = "macro",
+) -> float:
     """Mode F1 within each group (e.g. speaker), averaged over groups with equal weight:
     ``F1 = (1/G) sum_g mode_f1(pred[g], gt[g], average)`` (see :func:`mode_f1` for the per-group formula;
     unitless, in [0, 1]).
@@ -326,6 +353,7 @@ def mode_f1_by_group(pred_labels: npt.ArrayLike, gt_labels: npt.ArrayLike, group
 
 # ---------------------------------------------------------------------------------- inception score
 
+
 def _param_dtype(model: object) -> torch.dtype | None:
     """The floating dtype of a torch module's parameters, or None (no parameters, or not a module)."""
     params = getattr(model, "parameters", None)
@@ -346,12 +374,14 @@ def classifier_probs(model: _ProbaModel, windows: PoseLike, batch_size: int = 25
     official code runs, gets float64 windows.
     """
     import torch
+
     w = windows.detach().cpu() if hasattr(windows, "detach") else torch.as_tensor(np.asarray(windows))
     w = w.to(_param_dtype(model) or torch.float32)
     if w.shape[-1] == sk.N_FEATURES:
         w = w[..., torch.from_numpy(sk.feature_columns(KEPT_JOINTS))]
-    out = [model.predict_proba(w[i:i + batch_size]).detach().cpu().double().numpy()
-           for i in range(0, len(w), batch_size)]
+    out = [
+        model.predict_proba(w[i : i + batch_size]).detach().cpu().double().numpy() for i in range(0, len(w), batch_size)
+    ]
     return np.concatenate(out) if out else np.zeros((0, 0))
 
 
@@ -361,12 +391,14 @@ def _is_one(p: np.ndarray, eps: float) -> float:
         kl = (p * np.log(p + eps)).sum(1).mean() - (marg * np.log(marg + eps)).sum()
     else:
         from scipy.special import xlogy
+
         kl = xlogy(p, p).sum(1).mean() - xlogy(marg, marg).sum()
     return float(np.exp(kl))
 
 
-def inception_score(probs: PoseLike, splits: int = 10, compat: str | None = None,
-                    eps: float = 0.0) -> tuple[float, float]:
+def inception_score(
+    probs: PoseLike, splits: int = 10, compat: str | None = None, eps: float = 0.0
+) -> tuple[float, float]:
     """Inception score from class probabilities p(y|x), (N, C) rows summing to 1.
 
     ``IS = exp( E_x KL(p(y|x) || p(y)) ) = exp( sum_c [ E_x p_c log p_c - pbar_c log pbar_c ] )`` with
@@ -390,6 +422,7 @@ def inception_score(probs: PoseLike, splits: int = 10, compat: str | None = None
 
 # ---------------------------------------------------------------------------- FID, L1, diversity
 
+
 def _frames(x: PoseLike, joints: tuple[int, ...] | list[int] | None) -> np.ndarray:
     a = np.asarray(x.detach().cpu() if hasattr(x, "detach") else x, dtype=np.float64)
     if joints is None:
@@ -408,6 +441,7 @@ def fid(pred: PoseLike, gt: PoseLike, joints: tuple[int, ...] | list[int] | None
     row per frame. Units: squared input units.
     """
     from scipy import linalg
+
     p, g = _frames(pred, joints), _frames(gt, joints)
     if len(p) < 2 or len(g) < 2:
         raise ValueError("fid needs at least two frames on each side")
@@ -426,8 +460,9 @@ def l1(pred: PoseLike, gt: PoseLike, joints: tuple[int, ...] | list[int] | None 
     return float(np.abs(_frames(pred, joints) - _frames(gt, joints)).mean())
 
 
-def velocity_l1(pred: npt.ArrayLike, gt: npt.ArrayLike,
-                joints: tuple[int, ...] | list[int] | None = KEPT_JOINTS) -> float:
+def velocity_l1(
+    pred: npt.ArrayLike, gt: npt.ArrayLike, joints: tuple[int, ...] | list[int] | None = KEPT_JOINTS
+) -> float:
     """Mean absolute error of frame differences, ``mean |(ŷ_t+1 - ŷ_t) - (y_t+1 - y_t)|``, taken within each
     window along the time axis (-2) of (..., T, 104) arrays; input units per frame."""
     p, g = np.asarray(pred, dtype=np.float64), np.asarray(gt, dtype=np.float64)
@@ -436,8 +471,9 @@ def velocity_l1(pred: npt.ArrayLike, gt: npt.ArrayLike,
     return l1(np.diff(p, axis=-2), np.diff(g, axis=-2), joints)
 
 
-def diversity(pose: PoseLike, mean_pose: npt.ArrayLike | None = None,
-              joints: tuple[int, ...] | list[int] | None = KEPT_JOINTS) -> float:
+def diversity(
+    pose: PoseLike, mean_pose: npt.ArrayLike | None = None, joints: tuple[int, ...] | list[int] | None = KEPT_JOINTS
+) -> float:
     """Mean L1 distance from the training-mean pose, ``mean |ŷ - ybar|`` over frames, ``joints`` and both
     coordinates, in shoulder-normalised pixels when given ``pose/normalize`` (as in the official code).
 
@@ -451,8 +487,9 @@ def diversity(pose: PoseLike, mean_pose: npt.ArrayLike | None = None,
     return float(np.abs(f - m).mean())
 
 
-def diversity_within(pose: PoseLike, groups: npt.ArrayLike,
-                     joints: tuple[int, ...] | list[int] | None = KEPT_JOINTS) -> float:
+def diversity_within(
+    pose: PoseLike, groups: npt.ArrayLike, joints: tuple[int, ...] | list[int] | None = KEPT_JOINTS
+) -> float:
     """Diversity of each group about its own mean frame, averaged over groups with equal weight:
     ``(1/G) sum_g mean_{f in g, c} |y_fc - ybar_gc|``, ``ybar_g`` the mean frame of group g, the inner mean
     over the group's frames and the columns of ``joints`` (x and y; default the 48 kept joints), in
@@ -499,12 +536,18 @@ def _mean_dist(xy: np.ndarray, ref: float | np.ndarray) -> np.ndarray:
 
 
 def _rms(x: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(x ** 2))) if x.size else float("nan")
+    return float(np.sqrt(np.mean(x**2))) if x.size else float("nan")
 
 
-def _expressive(pred: PoseLike, gt: PoseLike, mean_pose: PoseLike | None, orders: Iterable[int],
-                joints: Sequence[int] | np.ndarray | None, compat: str | None,
-                sizes: npt.ArrayLike | None) -> dict[int, tuple[float, float]]:
+def _expressive(
+    pred: PoseLike,
+    gt: PoseLike,
+    mean_pose: PoseLike | None,
+    orders: Iterable[int],
+    joints: Sequence[int] | np.ndarray | None,
+    compat: str | None,
+    sizes: npt.ArrayLike | None,
+) -> dict[int, tuple[float, float]]:
     """Per difference order (0: positions about ``mean_pose``; 1, 2: velocities, accelerations about 0), the
     pair (RMS of d(pred) - d(gt), RMS of d(gt)), clean or as the official meters average them over calls."""
     mixstage = _compat(compat)
@@ -539,16 +582,23 @@ def _expressive(pred: PoseLike, gt: PoseLike, mean_pose: PoseLike | None, orders
             weights.append(dp.size)
         if not mixstage:
             if not weights[0]:
-                raise ValueError(f"{('spatial', 'energy', 'power')[order]} needs windows of at least "
-                                 f"{order + 1} frames, got shape {a.shape}")
+                raise ValueError(
+                    f"{('spatial', 'energy', 'power')[order]} needs windows of at least "
+                    f"{order + 1} frames, got shape {a.shape}"
+                )
             out[order] = (vals[0], norms[0])
             continue
         w = np.asarray(weights, dtype=np.float64)
         # The official meters weigh each call by its frames (minus the differences lost); a call too short
         # for a difference adds nan * 0 = nan, which stays nan, as there.
         with np.errstate(invalid="ignore"):
-            out[order] = cast("tuple[float, float]", tuple(float(np.dot(w, v) / w.sum()) if w.sum() else float("nan")
-                                                           for v in (np.asarray(vals), np.asarray(norms))))
+            out[order] = cast(
+                "tuple[float, float]",
+                tuple(
+                    float(np.dot(w, v) / w.sum()) if w.sum() else float("nan")
+                    for v in (np.asarray(vals), np.asarray(norms))
+                ),
+            )
     return out
 
 
@@ -558,21 +608,37 @@ def _spatial_ratio(s: float, n: float, mixstage: bool) -> float:
     return 1000.0 if mixstage else float("nan")
 
 
-def expressiveness(pred: PoseLike, gt: PoseLike, mean_pose: PoseLike | None,
-                   joints: Sequence[int] | np.ndarray | None = None, compat: str | None = None,
-                   sizes: npt.ArrayLike | None = None) -> dict[str, float]:
+def expressiveness(
+    pred: PoseLike,
+    gt: PoseLike,
+    mean_pose: PoseLike | None,
+    joints: Sequence[int] | np.ndarray | None = None,
+    compat: str | None = None,
+    sizes: npt.ArrayLike | None = None,
+) -> dict[str, float]:
     """Mix-StAGE's ``Expressiveness`` metrics at once: ``{"spatialNorm", "spatial", "spatial_gt", "energy",
     "power"}``, as defined in :func:`spatial`, :func:`spatial_norm`, :func:`energy` and :func:`power`
     (``spatial_gt`` is spatialNorm's denominator)."""
     mixstage = _compat(compat)
     parts = _expressive(pred, gt, mean_pose, (0, 1, 2), joints, compat, sizes)
     s, n = parts[0]
-    return {"spatialNorm": _spatial_ratio(s, n, mixstage), "spatial": s, "spatial_gt": n,
-            "energy": parts[1][0], "power": parts[2][0]}
+    return {
+        "spatialNorm": _spatial_ratio(s, n, mixstage),
+        "spatial": s,
+        "spatial_gt": n,
+        "energy": parts[1][0],
+        "power": parts[2][0],
+    }
 
 
-def spatial(pred: PoseLike, gt: PoseLike, mean_pose: PoseLike | None, joints: Sequence[int] | np.ndarray | None = None,
-            compat: str | None = None, sizes: npt.ArrayLike | None = None) -> float:
+def spatial(
+    pred: PoseLike,
+    gt: PoseLike,
+    mean_pose: PoseLike | None,
+    joints: Sequence[int] | np.ndarray | None = None,
+    compat: str | None = None,
+    sizes: npt.ArrayLike | None = None,
+) -> float:
     """How far the output strays from the mean pose, compared with how far the GT does, in px.
 
     Per frame f, ``d_f(x) = mean_{j in joints} ||x_fj - m_j||_2``, with ``m`` the training-mean pose
@@ -590,9 +656,14 @@ def spatial(pred: PoseLike, gt: PoseLike, mean_pose: PoseLike | None, joints: Se
     return _expressive(pred, gt, mean_pose, (0,), joints, compat, sizes)[0][0]
 
 
-def spatial_norm(pred: PoseLike, gt: PoseLike, mean_pose: PoseLike | None,
-                 joints: Sequence[int] | np.ndarray | None = None, compat: str | None = None,
-                 sizes: npt.ArrayLike | None = None) -> float:
+def spatial_norm(
+    pred: PoseLike,
+    gt: PoseLike,
+    mean_pose: PoseLike | None,
+    joints: Sequence[int] | np.ndarray | None = None,
+    compat: str | None = None,
+    sizes: npt.ArrayLike | None = None,
+) -> float:
     """``spatialNorm``, the official model-selection key (lowest dev value kept): :func:`spatial` divided by
     ``spatial_gt``, the RMS of ``d_f(gt)`` (the GT's own distance from the mean pose), unitless.
 
@@ -614,8 +685,13 @@ def spatial_norm(pred: PoseLike, gt: PoseLike, mean_pose: PoseLike | None,
 spatialNorm = spatial_norm
 
 
-def energy(pred: PoseLike, gt: PoseLike, joints: Sequence[int] | np.ndarray | None = None, compat: str | None = None,
-           sizes: npt.ArrayLike | None = None) -> float:
+def energy(
+    pred: PoseLike,
+    gt: PoseLike,
+    joints: Sequence[int] | np.ndarray | None = None,
+    compat: str | None = None,
+    sizes: npt.ArrayLike | None = None,
+) -> float:
     """:func:`spatial` on velocities about zero velocity, px/frame: with ``v_t = x_t - x_{t-1}`` and
     ``e_t(x) = mean_{j in joints} ||v_tj||_2`` (the mean joint speed of frame t),
     ``energy = sqrt(mean_t (e_t(pred) - e_t(gt))^2)``. 0 when pred = gt or both are held still; a held
@@ -629,8 +705,13 @@ def energy(pred: PoseLike, gt: PoseLike, joints: Sequence[int] | np.ndarray | No
     return _expressive(pred, gt, None, (1,), joints, compat, sizes)[1][0]
 
 
-def power(pred: PoseLike, gt: PoseLike, joints: Sequence[int] | np.ndarray | None = None, compat: str | None = None,
-          sizes: npt.ArrayLike | None = None) -> float:
+def power(
+    pred: PoseLike,
+    gt: PoseLike,
+    joints: Sequence[int] | np.ndarray | None = None,
+    compat: str | None = None,
+    sizes: npt.ArrayLike | None = None,
+) -> float:
     """:func:`energy` on accelerations ``a_t = v_t - v_{t-1}`` (second differences, px/frame^2): the RMS of
     the difference of the mean joint acceleration magnitudes; per call with weight ``F_k - 2`` under
     ``compat="mixstage"`` (nan if a call has fewer than 3 frames)."""
@@ -642,8 +723,13 @@ def _w1_values(x: PoseLike, order: int, joints: np.ndarray, name: str) -> np.nda
     return _mean_dist(np.diff(_window_xy(_pose(x, name), joints), order, axis=1), 0.0).ravel()
 
 
-def w1(pred: PoseLike, gt: PoseLike, kind: str = "velocity", joints: Sequence[int] | np.ndarray | None = None,
-       compat: str | None = None) -> float:
+def w1(
+    pred: PoseLike,
+    gt: PoseLike,
+    kind: str = "velocity",
+    joints: Sequence[int] | np.ndarray | None = None,
+    compat: str | None = None,
+) -> float:
     """Wasserstein-1 distance between the distributions of the per-frame mean joint speed (``kind=
     "velocity"``, px/frame) or mean joint acceleration magnitude (``"acceleration"``, px/frame^2) of the
     output and of the GT.
@@ -679,17 +765,20 @@ def w1(pred: PoseLike, gt: PoseLike, kind: str = "velocity", joints: Sequence[in
     if not hp.sum() or not hg.sum():
         return 1000.0
     from scipy.stats import wasserstein_distance
+
     return float(wasserstein_distance(edges[:-1], edges[:-1], hp, hg))
 
 
-def w1_velocity(pred: PoseLike, gt: PoseLike, joints: Sequence[int] | np.ndarray | None = None,
-                compat: str | None = None) -> float:
+def w1_velocity(
+    pred: PoseLike, gt: PoseLike, joints: Sequence[int] | np.ndarray | None = None, compat: str | None = None
+) -> float:
     """:func:`w1` of the per-frame mean joint speeds (official key ``W1_vel``), px/frame."""
     return w1(pred, gt, "velocity", joints, compat)
 
 
-def w1_acceleration(pred: PoseLike, gt: PoseLike, joints: Sequence[int] | np.ndarray | None = None,
-                    compat: str | None = None) -> float:
+def w1_acceleration(
+    pred: PoseLike, gt: PoseLike, joints: Sequence[int] | np.ndarray | None = None, compat: str | None = None
+) -> float:
     """:func:`w1` of the per-frame mean joint acceleration magnitudes (key ``W1_acc``), px/frame^2."""
     return w1(pred, gt, "acceleration", joints, compat)
 
@@ -746,11 +835,12 @@ def _speed(pose: PoseLike, joints: Sequence[int] | np.ndarray) -> np.ndarray:
         return np.zeros((n, t))
     xy = _xy(a).reshape(n, t, 2, sk.N_JOINTS)[..., np.asarray(joints, dtype=np.int64)]
     vel = np.gradient(xy, axis=1)  # (N, T, 2, J): central differences, one-sided at the ends
-    return np.sqrt((vel ** 2).sum(2)).max(-1)
+    return np.sqrt((vel**2).sum(2)).max(-1)
 
 
-def velocity_peaks(pose: PoseLike, joints: Sequence[int] | np.ndarray = WRISTS, fps: float = 15.0,
-                   min_prominence: float | None = None) -> list[np.ndarray]:
+def velocity_peaks(
+    pose: PoseLike, joints: Sequence[int] | np.ndarray = WRISTS, fps: float = 15.0, min_prominence: float | None = None
+) -> list[np.ndarray]:
     """Stroke times: per window, the frame indices of the peaks of the wrist speed.
 
     The speed of frame t is ``s_t = max_{j in joints} ||(y_{t+1,j} - y_{t-1,j}) / 2||_2`` (``np.gradient``
@@ -769,6 +859,7 @@ def velocity_peaks(pose: PoseLike, joints: Sequence[int] | np.ndarray = WRISTS, 
     prom = PEAK_PROMINENCE * _REF_FPS / fps if min_prominence is None else float(min_prominence)
     dist = max(1, int(round(PEAK_DISTANCE * fps / _REF_FPS)))
     from scipy.signal import find_peaks
+
     return [find_peaks(s, prominence=prom, distance=dist)[0].astype(np.int64) for s in speed]
 
 
@@ -827,12 +918,19 @@ def timing_f1(pred_frames: Events, true_frames: Events, tol: int = 2) -> dict[st
     prec = matched / n_pred if n_pred else 0.0
     rec = matched / n_true if n_true else 0.0
     f1 = 2 * prec * rec / (prec + rec) if prec + rec else 0.0
-    return {"precision": float(prec), "recall": float(rec), "f1": float(f1), "n_pred": int(n_pred),
-            "n_true": int(n_true), "matched": int(matched)}
+    return {
+        "precision": float(prec),
+        "recall": float(rec),
+        "f1": float(f1),
+        "n_pred": int(n_pred),
+        "n_true": int(n_true),
+        "matched": int(matched),
+    }
 
 
 def _onsets_one(s: np.ndarray, threshold: float, dist: int) -> np.ndarray:
     from scipy.signal import find_peaks
+
     flux = np.zeros(len(s))
     if len(s) > 1:
         flux[1:] = np.maximum(np.diff(s, axis=0), 0.0).sum(1)
@@ -840,8 +938,9 @@ def _onsets_one(s: np.ndarray, threshold: float, dist: int) -> np.ndarray:
     return find_peaks(flux, height=max(height, np.finfo(float).tiny), distance=dist)[0].astype(np.int64)
 
 
-def audio_onsets(log_mel: npt.ArrayLike, fps: float = 15.0, threshold: float = ONSET_THRESHOLD,
-                 min_distance: int | None = None) -> np.ndarray | list[np.ndarray]:
+def audio_onsets(
+    log_mel: npt.ArrayLike, fps: float = 15.0, threshold: float = ONSET_THRESHOLD, min_distance: int | None = None
+) -> np.ndarray | list[np.ndarray]:
     """Acoustic onset frames of a log-mel spectrogram sampled at the pose frame rate (e.g.
     ``audio/log_mel_400`` resampled to 15 fps, as the models see it).
 
@@ -869,8 +968,9 @@ def audio_onsets(log_mel: npt.ArrayLike, fps: float = 15.0, threshold: float = O
     raise ValueError(f"audio_onsets: expected (T, n_mels) or (N, T, n_mels), got shape {a.shape}")
 
 
-def beat_consistency(motion_beats: Events, audio_beats: Events, fps: float = 15.0, sigma: float = 0.1,
-                     over: str = "motion") -> float:
+def beat_consistency(
+    motion_beats: Events, audio_beats: Events, fps: float = 15.0, sigma: float = 0.1, over: str = "motion"
+) -> float:
     """Beat consistency (BC) of motion beats with audio beats, unitless in [0, 1]:
 
     ``BC = (1/|B|) sum_{b in B} exp(-min_{a in A} (b - a)^2 / (2 sigma^2))``, times in seconds
@@ -911,11 +1011,12 @@ def beat_consistency(motion_beats: Events, audio_beats: Events, fps: float = 15.
         if a.size == 0:
             continue
         d = np.abs(b[:, None] - a[None, :]).min(1) / fps
-        total += float(np.exp(-d ** 2 / (2 * sigma ** 2)).sum())
+        total += float(np.exp(-(d**2) / (2 * sigma**2)).sum())
     return total / count if count else float("nan")
 
 
 # --------------------------------------------------------------------------- significance, seeds
+
 
 class Bootstrap(NamedTuple):
     diff: float
@@ -923,8 +1024,14 @@ class Bootstrap(NamedTuple):
     ci: tuple[float, float]
 
 
-def paired_bootstrap(a_scores: npt.ArrayLike, b_scores: npt.ArrayLike, n: int = 10000, seed: int = 0, ci: float = 0.95,
-                     statistic: Callable = np.mean) -> Bootstrap:
+def paired_bootstrap(
+    a_scores: npt.ArrayLike,
+    b_scores: npt.ArrayLike,
+    n: int = 10000,
+    seed: int = 0,
+    ci: float = 0.95,
+    statistic: Callable = np.mean,
+) -> Bootstrap:
     """Paired percentile bootstrap of ``statistic(a) - statistic(b)`` over the same test intervals.
 
     a_scores, b_scores: per-interval scores of models A and B, aligned on axis 0 (one row per interval; a
@@ -946,7 +1053,7 @@ def paired_bootstrap(a_scores: npt.ArrayLike, b_scores: npt.ArrayLike, n: int = 
         draws = np.empty(n)
         for i in range(0, n, 1000):  # chunks keep memory at 1000 x m
             idx = rng.integers(0, m, size=(min(1000, n - i), m))
-            draws[i:i + len(idx)] = d[idx].mean(1)
+            draws[i : i + len(idx)] = d[idx].mean(1)
     else:
         draws = np.empty(n)
         for i in range(n):
@@ -958,8 +1065,9 @@ def paired_bootstrap(a_scores: npt.ArrayLike, b_scores: npt.ArrayLike, n: int = 
     return Bootstrap(diff, float(p), (float(lo), float(hi)))
 
 
-def mean_std(values: Iterable[float] | Iterable[Mapping[str, Any]] | Mapping[Any, Any],
-             ddof: int = 1) -> tuple[float, float] | dict[str, Any]:
+def mean_std(
+    values: Iterable[float] | Iterable[Mapping[str, Any]] | Mapping[Any, Any], ddof: int = 1
+) -> tuple[float, float] | dict[str, Any]:
     """Mean and sample standard deviation (``ddof=1``) over training seeds: ``(mean, std)``.
 
     values: a sequence of numbers, or of dicts of metrics (one per seed), giving ``{key: (mean, std)}`` for
@@ -976,9 +1084,40 @@ def mean_std(values: Iterable[float] | Iterable[Mapping[str, Any]] | Mapping[Any
     return float(x.mean()), std
 
 
-__all__ = ["BC_OVER", "KEPT_JOINTS", "W1_BIN", "W1_KINDS", "W1_MAX", "WRISTS", "Bootstrap", "audio_onsets",
-           "beat_consistency", "classifier_probs", "diversity", "diversity_within", "energy",
-           "expressiveness", "fid", "inception_score", "l1", "mean_std", "mode_f1", "mode_f1_by_group",
-           "mode_labels", "motion_features", "paired_bootstrap", "pck", "pck_frames", "power", "spatial",
-           "spatialNorm", "spatial_norm", "timing_f1", "velocity_l1", "velocity_peaks", "w1",
-           "w1_acceleration", "w1_velocity"]
+__all__ = [
+    "BC_OVER",
+    "KEPT_JOINTS",
+    "W1_BIN",
+    "W1_KINDS",
+    "W1_MAX",
+    "WRISTS",
+    "Bootstrap",
+    "audio_onsets",
+    "beat_consistency",
+    "classifier_probs",
+    "diversity",
+    "diversity_within",
+    "energy",
+    "expressiveness",
+    "fid",
+    "inception_score",
+    "l1",
+    "mean_std",
+    "mode_f1",
+    "mode_f1_by_group",
+    "mode_labels",
+    "motion_features",
+    "paired_bootstrap",
+    "pck",
+    "pck_frames",
+    "power",
+    "spatial",
+    "spatialNorm",
+    "spatial_norm",
+    "timing_f1",
+    "velocity_l1",
+    "velocity_peaks",
+    "w1",
+    "w1_acceleration",
+    "w1_velocity",
+]

@@ -1,4 +1,5 @@
 """Names from input files (interval ids, speakers, videos) as file and folder names: the one safety rule."""
+
 from __future__ import annotations
 
 import re

@@ -1,4 +1,5 @@
 """OpenPose JSON parsing: per-frame files of any OpenPose version into PATS-ordered keypoint arrays."""
+
 from __future__ import annotations
 
 import fnmatch
@@ -66,9 +67,7 @@ def _person(person: simdjson.Object, path: str) -> np.ndarray:
         raise OpenPoseError(f"{path}: a person has no 'pose_keypoints_2d'")
     model = sk.OPENPOSE_BODY_SIZE.get(body.size // 3) if body.size % 3 == 0 else None
     if model is None:
-        raise OpenPoseError(
-            f"{path}: body keypoints hold {body.size} numbers; expected 75 (BODY_25) or 54 (COCO-18)"
-        )
+        raise OpenPoseError(f"{path}: body keypoints hold {body.size} numbers; expected 75 (BODY_25) or 54 (COCO-18)")
     out[: len(sk.BODY)] = body.reshape(-1, 3)[_BODY_INDEX[model]]
     for keys, slots in zip(_HAND_KEYS, _HAND_SLOTS):
         hand = _numbers(person, keys, path)
@@ -196,7 +195,10 @@ def _collision(folder: str, pattern: str, doubled: dict[int, list[str]]) -> None
         f"{folder}: frame files {a} and {b} both give frame {n} under --pattern {pattern!r} "
         f"({len(doubled)} frame number(s) are given by more than one file, {files} files in all; the frame number "
         "is the last run of digits before the pattern's literal suffix, so frames of several OpenPose runs "
-        "(000000000000_keypoints_1.json ...) need a pattern such as '*_keypoints_1.json')", n, (a, b))
+        "(000000000000_keypoints_1.json ...) need a pattern such as '*_keypoints_1.json')",
+        n,
+        (a, b),
+    )
 
 
 def index_frames(folder: str | os.PathLike, pattern: str = DEFAULT_PATTERN) -> FrameIndex:
@@ -240,8 +242,9 @@ def track_speaker(people: list[np.ndarray]) -> np.ndarray:
             pick = 0
             if len(cands) > 1:
                 ref = _centre(out[last])
-                dist = [np.inf if ref is None or (c := _centre(p)) is None else float(np.hypot(*(c - ref)))
-                        for p in cands]
+                dist = [
+                    np.inf if ref is None or (c := _centre(p)) is None else float(np.hypot(*(c - ref))) for p in cands
+                ]
                 pick = int(np.argmin(dist)) if np.isfinite(min(dist)) else int(np.argmax(scores[f]))
             out[f] = cands[pick]
             if out[f, sk.NECK, 2] > 0 or _centre(out[f]) is not None:
@@ -256,4 +259,3 @@ def _centre(person: np.ndarray) -> np.ndarray | None:
     seen = person[list(sk.UPPER_BODY)]
     seen = seen[seen[:, 2] > 0]
     return seen[:, :2].mean(axis=0).astype(np.float64) if len(seen) else None
-

@@ -10,6 +10,7 @@ import datasets
 ds = datasets.load_dataset("parquet", data_files={"train": "out/train.parquet", "test": "out/test.parquet"})
 ```
 """
+
 from __future__ import annotations
 
 import json
@@ -68,10 +69,12 @@ class ParquetSummary:
     def lines(self) -> list[str]:
         """The closing summary, for people."""
         per = ", ".join(f"{s} {n}" for s, n in self.intervals.items())
-        return [f"intervals written: {sum(self.intervals.values())} ({per})",
-                f"files: {', '.join(map(str, self.files))}",
-                f"keys: {', '.join(self.keys)}",
-                f"time: {self.seconds:.1f} s"]
+        return [
+            f"intervals written: {sum(self.intervals.values())} ({per})",
+            f"files: {', '.join(map(str, self.files))}",
+            f"keys: {', '.join(self.keys)}",
+            f"time: {self.seconds:.1f} s",
+        ]
 
 
 def _holds(m: pd.DataFrame, key: str) -> np.ndarray:
@@ -92,12 +95,15 @@ def export_keys(m: pd.DataFrame, keys: Iterable[str] | None = None) -> list[str]
     keys = list(dict.fromkeys(keys))
     unknown = [k for k in keys if k not in shards.KEYS]
     if unknown or not keys:
-        raise ParquetError(f"unknown key(s) {', '.join(map(repr, unknown)) or '(none given)'}; keys are "
-                           f"{', '.join(shards.KEYS)}")
+        raise ParquetError(
+            f"unknown key(s) {', '.join(map(repr, unknown)) or '(none given)'}; keys are {', '.join(shards.KEYS)}"
+        )
     absent = [k for k in keys if not _holds(m, k).any()]
     if absent:
-        raise ParquetError(f"no interval to export holds {', '.join(absent)} (ingest computes no text/bert or "
-                           "text/w2v; a corpus imported from the PATS release has them)")
+        raise ParquetError(
+            f"no interval to export holds {', '.join(absent)} (ingest computes no text/bert or "
+            "text/w2v; a corpus imported from the PATS release has them)"
+        )
     return keys
 
 
@@ -126,8 +132,11 @@ def _array_column(pa: ModuleType, typ: Any, arrays: list[np.ndarray | None]) -> 
     present = [a for a in arrays if a is not None]
     if pa.types.is_fixed_size_list(item):
         width = item.list_size
-        flat = np.concatenate([np.ascontiguousarray(a).reshape(-1) for a in present]) if present else \
-            np.zeros(0, item.value_type.to_pandas_dtype())
+        flat = (
+            np.concatenate([np.ascontiguousarray(a).reshape(-1) for a in present])
+            if present
+            else np.zeros(0, item.value_type.to_pandas_dtype())
+        )
         values = pa.FixedSizeListArray.from_arrays(pa.array(flat, type=item.value_type), width)
     elif pa.types.is_string(item):
         values = pa.array([str(x) for a in present for x in a.tolist()], type=item)
@@ -148,9 +157,13 @@ def _manifest_column(pa: ModuleType, typ: Any, values: pd.Series) -> Any:
     return pa.array(values.to_numpy(np.int64), type=typ)
 
 
-def write_parquet(source: Corpus | Release | str | os.PathLike, out: str | os.PathLike,
-                  speakers: str | Iterable[str] | None = None, keys: Iterable[str] | None = None,
-                  progress: Callable[[int, int], None] | None = None) -> ParquetSummary:
+def write_parquet(
+    source: Corpus | Release | str | os.PathLike,
+    out: str | os.PathLike,
+    speakers: str | Iterable[str] | None = None,
+    keys: Iterable[str] | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> ParquetSummary:
     """Write the usable intervals of `source` (a Corpus, a Release, or the folder of either) as
     `out/<split>.parquet`, one row per interval: its manifest columns, then one list column per key (null
     where the interval lacks the key). A split without intervals gets no file (`datasets` refuses an empty
@@ -165,20 +178,33 @@ def write_parquet(source: Corpus | Release | str | os.PathLike, out: str | os.Pa
         raise ParquetError(f"{source.path}: no usable interval to export")
     bad = m[~m["split"].isin(SPLITS)]
     if len(bad):
-        raise ParquetError(f"interval {bad['interval_id'].iloc[0]!r} has split {bad['split'].iloc[0]!r} "
-                           f"({len(bad)} such): the parquet files are {', '.join(SPLITS)}; give every interval one "
-                           "with `pats split`")
+        raise ParquetError(
+            f"interval {bad['interval_id'].iloc[0]!r} has split {bad['split'].iloc[0]!r} "
+            f"({len(bad)} such): the parquet files are {', '.join(SPLITS)}; give every interval one "
+            "with `pats split`"
+        )
     keys = export_keys(m, keys)
     pa, pq = require_pyarrow()  # after the checks above, which need no pyarrow
     holds = {k: _holds(m, k) for k in keys}
     columns = [c for c in shards.MANIFEST_COLUMNS if c in m.columns]
     info = getattr(source, "info", {}) or {}
-    meta = {"format": FORMAT, "format_version": FORMAT_VERSION, "pats_version": __version__,
-            "rows": "interval", "source_format": info.get("format"), "schema_version": info.get("schema_version"),
-            "split_digest": split_digest(source.manifest), "vocab_digest": info.get("vocab_digest"),
-            "keys": {k: {"shape": [None, *shards.KEYS[k][1]],
-                         "dtype": "str" if k == "text/words/word" else np.dtype(source.dtype(k)).name}
-                     for k in keys}}
+    meta = {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "pats_version": __version__,
+        "rows": "interval",
+        "source_format": info.get("format"),
+        "schema_version": info.get("schema_version"),
+        "split_digest": split_digest(source.manifest),
+        "vocab_digest": info.get("vocab_digest"),
+        "keys": {
+            k: {
+                "shape": [None, *shards.KEYS[k][1]],
+                "dtype": "str" if k == "text/words/word" else np.dtype(source.dtype(k)).name,
+            }
+            for k in keys
+        },
+    }
     schema = _schema(pa, source, columns, keys, meta)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -223,8 +249,9 @@ def write_parquet(source: Corpus | Release | str | os.PathLike, out: str | os.Pa
     for split in SPLITS:
         if split not in written:
             (out / PARQUET_FILES[split]).unlink(missing_ok=True)  # an earlier export's, now stale
-    return ParquetSummary(intervals=written, files=[out / PARQUET_FILES[s] for s in written], keys=keys,
-                          seconds=time.perf_counter() - t0)
+    return ParquetSummary(
+        intervals=written, files=[out / PARQUET_FILES[s] for s in written], keys=keys, seconds=time.perf_counter() - t0
+    )
 
 
 def read_parquet_meta(path: str | os.PathLike) -> dict:
@@ -234,5 +261,15 @@ def read_parquet_meta(path: str | os.PathLike) -> dict:
     return json.loads(raw.get(b"pats", b"{}"))
 
 
-__all__ = ["write_parquet", "export_keys", "read_parquet_meta", "require_pyarrow", "ParquetError", "ParquetSummary",
-           "PARQUET_FILES", "FORMAT", "FORMAT_VERSION", "INSTALL_HINT"]
+__all__ = [
+    "write_parquet",
+    "export_keys",
+    "read_parquet_meta",
+    "require_pyarrow",
+    "ParquetError",
+    "ParquetSummary",
+    "PARQUET_FILES",
+    "FORMAT",
+    "FORMAT_VERSION",
+    "INSTALL_HINT",
+]

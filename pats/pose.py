@@ -1,4 +1,5 @@
 """Pose frames: gap filling, resampling by time, the PATS (T, 104) layout and shoulder normalisation."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -57,7 +58,7 @@ def fill_missing(times: np.ndarray, kp: np.ndarray) -> np.ndarray:
         else:
             if arm not in frames:
                 origin, along, across = _forearm_frame(out, *arm)
-                frames[arm] = origin, along, across, (along ** 2).sum(axis=1)
+                frames[arm] = origin, along, across, (along**2).sum(axis=1)
             origin, along, across, scale = frames[arm]
             rel = out[:, j, :2] - origin
             local = [(rel * axis).sum(axis=1) / scale for axis in (along, across)]

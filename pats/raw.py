@@ -1,4 +1,5 @@
 """The raw corpus: the interval table, the videos table and where each interval's files are."""
+
 from __future__ import annotations
 
 import math
@@ -177,7 +178,9 @@ class RawCorpus:
                 reject("bad_row", f"start_time/end_time: {exc}")
                 continue
             if end - start < 1.0 / FPS:
-                reject("too_short", f"lasts {end - start:.4f} s, less than one pose frame (1/15 s)", "interval rejected")
+                reject(
+                    "too_short", f"lasts {end - start:.4f} s, less than one pose frame (1/15 s)", "interval rejected"
+                )
                 continue
             vrec = videos.get(video_fn, {})
             fps_text = (rec.get("fps") or vrec.get("fps") or "").strip()
@@ -186,29 +189,43 @@ class RawCorpus:
             except ValueError:
                 fps = None
             if not fps or not np.isfinite(fps) or fps <= 0:
-                reject("no_fps", f"no valid frame rate for video {video_fn!r} (fps column of {VIDEOS_TABLE} "
-                       f"or of the interval table, or --fps)", "interval rejected")
+                reject(
+                    "no_fps",
+                    f"no valid frame rate for video {video_fn!r} (fps column of {VIDEOS_TABLE} "
+                    f"or of the interval table, or --fps)",
+                    "interval rejected",
+                )
                 continue
             default = f"{KEYPOINTS_DIR}/{key}"
             kp_rel = (vrec.get("keypoints") or "").strip() or default
             if not (key in keypoint_dirs if kp_rel == default else self._inside_dir(kp_rel)):
                 reject("keypoints_missing", f"no keypoint folder {kp_rel}/", "interval rejected", kp_rel)
                 continue
-            tasks.append(Task(
-                row, iid, rec["speaker"].strip(), rec.get("dataset", "").strip(), key, start, end, fps,
-                kp_rel,
-                self._source(iid, key, start, vrec.get("audio"), AUDIO_DIR, audio),
-                self._source(iid, key, start, vrec.get("transcript"), TRANSCRIPTS_DIR, transcripts),
-                {c: rec.get(c, "") for c in COLUMNS if c not in ("interval_id", "speaker", "dataset")},
-            ))
+            tasks.append(
+                Task(
+                    row,
+                    iid,
+                    rec["speaker"].strip(),
+                    rec.get("dataset", "").strip(),
+                    key,
+                    start,
+                    end,
+                    fps,
+                    kp_rel,
+                    self._source(iid, key, start, vrec.get("audio"), AUDIO_DIR, audio),
+                    self._source(iid, key, start, vrec.get("transcript"), TRANSCRIPTS_DIR, transcripts),
+                    {c: rec.get(c, "") for c in COLUMNS if c not in ("interval_id", "speaker", "dataset")},
+                )
+            )
         return tasks, rejects
 
     def _inside_dir(self, rel: str) -> bool:
         path = (self.root / rel).resolve()
         return path.is_dir() and path.is_relative_to(self.root.resolve())
 
-    def _source(self, iid: str, key: str, start: float, explicit: str | None, folder: str,
-                listing: dict[str, str]) -> Source | None:
+    def _source(
+        self, iid: str, key: str, start: float, explicit: str | None, folder: str, listing: dict[str, str]
+    ) -> Source | None:
         """A per-interval file (time 0 = interval start) wins over a per-video one (video time)."""
         if iid in listing:
             return Source(f"{folder}/{listing[iid]}", 0.0, True)

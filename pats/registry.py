@@ -1,5 +1,6 @@
 """The names the library accepts, in one light module (it imports nothing): the modules that act on them
 import them from here, and the command line offers them without importing torch or pandas."""
+
 from __future__ import annotations
 
 #: Gesture generators that `pats.models.build` makes and `pats bench` trains, in the paper's column order

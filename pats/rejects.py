@@ -1,4 +1,5 @@
 """Rejections: what went wrong with which input, in words a person understands, and what was done about it."""
+
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass

@@ -12,6 +12,7 @@
 
 Every picture is deterministic for the same input; every function returns the path it wrote.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -45,11 +46,11 @@ log = logging.getLogger(__name__)
 BACKGROUND: tuple[int, int, int] = (255, 255, 255)
 #: Bone colours (BGR) per part. As in the paper's figures, red is the right arm and blue the left.
 PART_COLORS: dict[str, tuple[int, int, int]] = {
-    "center": (90, 90, 90),       # neck, nose, eyes
-    "right_arm": (40, 40, 220),   # red
-    "left_arm": (220, 90, 30),    # blue
+    "center": (90, 90, 90),  # neck, nose, eyes
+    "right_arm": (40, 40, 220),  # red
+    "left_arm": (220, 90, 30),  # blue
     "right_hand": (0, 140, 255),  # orange
-    "left_hand": (200, 170, 0),   # teal
+    "left_hand": (200, 170, 0),  # teal
 }
 _FONT = cv2.FONT_HERSHEY_SIMPLEX
 _TEXT = (30, 30, 30)
@@ -87,8 +88,15 @@ def _ascii(text: object) -> str:
     return str(text).encode("ascii", "replace").decode("ascii")
 
 
-def _text(img: np.ndarray, text: object, org: tuple[int, int], scale: float = 0.5,
-          color: tuple[int, int, int] = _TEXT, thickness: int = 1, anchor: str = "left") -> None:
+def _text(
+    img: np.ndarray,
+    text: object,
+    org: tuple[int, int],
+    scale: float = 0.5,
+    color: tuple[int, int, int] = _TEXT,
+    thickness: int = 1,
+    anchor: str = "left",
+) -> None:
     """Draw text with its baseline at org[1]; anchor 'left', 'center' or 'right' on org[0]."""
     t = _ascii(text)
     (w, _), _ = cv2.getTextSize(t, _FONT, scale, thickness)
@@ -110,6 +118,7 @@ def _write_png(out_png: str | os.PathLike, img: np.ndarray) -> Path:
 
 
 # --------------------------------------------------------------------------------------- skeletons
+
 
 def fit(poses: np.ndarray, size: tuple[int, int] = (360, 320), margin: float = 0.08) -> np.ndarray:
     """Map poses (..., 52, 2) in pixels into a (h, w) canvas, one transform for all of them.
@@ -135,10 +144,15 @@ def fit(poses: np.ndarray, size: tuple[int, int] = (360, 320), margin: float = 0
     return (p - centre_src) * scale + centre_dst
 
 
-def skeleton_frame(pose_xy: np.ndarray, size: tuple[int, int] = (360, 320),
-                   color: tuple[int, int, int] | Mapping[str, tuple[int, int, int]] | None = None,
-                   confidence: np.ndarray | None = None, image: np.ndarray | None = None,
-                   thickness: int | None = None, background: tuple[int, int, int] = BACKGROUND) -> np.ndarray:
+def skeleton_frame(
+    pose_xy: np.ndarray,
+    size: tuple[int, int] = (360, 320),
+    color: tuple[int, int, int] | Mapping[str, tuple[int, int, int]] | None = None,
+    confidence: np.ndarray | None = None,
+    image: np.ndarray | None = None,
+    thickness: int | None = None,
+    background: tuple[int, int, int] = BACKGROUND,
+) -> np.ndarray:
     """Draw one skeleton (52, 2), already in canvas pixels (see `fit`), as a (h, w, 3) uint8 BGR image.
 
     Bones go from each joint to its parent in `skeleton.PARENTS`, coloured by part (`PART_COLORS`:
@@ -171,8 +185,14 @@ def skeleton_frame(pose_xy: np.ndarray, size: tuple[int, int] = (360, 320),
             alpha = 0.25 if alpha <= 0 else 0.25 + 0.75 * alpha
             c = alpha * c + (1 - alpha) * bg
         t = base if part.endswith("hand") else base * 2
-        cv2.line(img, (int(round(a[0])), int(round(a[1]))), (int(round(b[0])), int(round(b[1]))),
-                 tuple(int(v) for v in c), t, cv2.LINE_AA)
+        cv2.line(
+            img,
+            (int(round(a[0])), int(round(a[1]))),
+            (int(round(b[0])), int(round(b[1]))),
+            tuple(int(v) for v in c),
+            t,
+            cv2.LINE_AA,
+        )
     for j in (sk.NECK, sk.NOSE, sk.RWRIST, sk.LWRIST):  # a few joint dots
         p = xy[j]
         if np.isfinite(p).all():
@@ -188,8 +208,13 @@ VIDEO_TITLE_HEIGHT: int = 32
 VIDEO_AUDIO_RATE: int = 48000
 #: What the legend under a video's panels calls each bone colour of `PART_COLORS` (the speaker's own
 #: sides, as OpenPose names them).
-PART_NAMES: dict[str, str] = {"right_arm": "right arm", "left_arm": "left arm", "right_hand": "right hand",
-                              "left_hand": "left hand", "center": "head"}
+PART_NAMES: dict[str, str] = {
+    "right_arm": "right arm",
+    "left_arm": "left arm",
+    "right_hand": "right hand",
+    "left_hand": "left hand",
+    "center": "head",
+}
 _ROW = 22  # height of one legend row
 _warned_silent = False
 
@@ -274,9 +299,14 @@ def _footer(width: int, speaker: str | None, legend: bool, faded: bool) -> np.nd
     return img
 
 
-def video_frames(panels: Mapping[str, np.ndarray], size: tuple[int, int] = (360, 320),
-                 confidence: Mapping[str, np.ndarray] | None = None, title_height: int = VIDEO_TITLE_HEIGHT,
-                 speaker: str | None = None, legend: bool = True) -> Iterator[np.ndarray]:
+def video_frames(
+    panels: Mapping[str, np.ndarray],
+    size: tuple[int, int] = (360, 320),
+    confidence: Mapping[str, np.ndarray] | None = None,
+    title_height: int = VIDEO_TITLE_HEIGHT,
+    speaker: str | None = None,
+    legend: bool = True,
+) -> Iterator[np.ndarray]:
     """Yield the frames of `render_video` (BGR uint8): panels side by side under their titles, a legend below.
 
     `panels` maps a title to a (T, 104) `pose/data` array (all the same T); they share one `fit`
@@ -309,26 +339,32 @@ def video_frames(panels: Mapping[str, np.ndarray], size: tuple[int, int] = (360,
         x0 = i * (w + sep)
         _text(header, n, (x0 + w // 2, title_height - 10), scale=0.6, anchor="center")
         if i:
-            header[:, x0 - sep: x0] = (200, 200, 200)
+            header[:, x0 - sep : x0] = (200, 200, 200)
     header[title_height - 1, :] = (200, 200, 200)
     if len(footer):
-        header[title_height + h: title_height + h + len(footer)] = footer
+        header[title_height + h : title_height + h + len(footer)] = footer
         header[title_height + h, :] = (200, 200, 200)
     for t in range(t_len):
         frame = header.copy()
         for i in range(len(names)):
             x0 = i * (w + sep)
-            view = frame[title_height: title_height + h, x0: x0 + w]
+            view = frame[title_height : title_height + h, x0 : x0 + w]
             conf_i = confs[i]
-            skeleton_frame(fitted[i, t], size=(h, w), confidence=None if conf_i is None else conf_i[t],
-                           image=view)
-        _text(frame, f"{t + 1}/{t_len}", (width - 6, title_height + h - 6), scale=0.4, color=(150, 150, 150),
-              anchor="right")
+            skeleton_frame(fitted[i, t], size=(h, w), confidence=None if conf_i is None else conf_i[t], image=view)
+        _text(
+            frame,
+            f"{t + 1}/{t_len}",
+            (width - 6, title_height + h - 6),
+            scale=0.4,
+            color=(150, 150, 150),
+            anchor="right",
+        )
         yield frame
 
 
-def _audio_track(audio: str | os.PathLike | np.ndarray, offset: float, sample_rate: int | None,
-                 duration: float) -> tuple[np.ndarray, int]:
+def _audio_track(
+    audio: str | os.PathLike | np.ndarray, offset: float, sample_rate: int | None, duration: float
+) -> tuple[np.ndarray, int]:
     """(samples (n, channels) float32, rate): `duration` s of `audio` from `offset` s, padded with silence."""
     if not offset >= 0:
         raise ValueError(f"audio_offset must be >= 0 seconds, not {offset}")
@@ -349,7 +385,7 @@ def _audio_track(audio: str | os.PathLike | np.ndarray, offset: float, sample_ra
     if not np.isfinite(y).all():
         raise ValueError("audio samples contain NaN or infinite values")
     s0, n = round(offset * sample_rate), round(duration * sample_rate)
-    y = y[s0: s0 + n]
+    y = y[s0 : s0 + n]
     if len(y) < n:
         y = np.concatenate([y, np.zeros((n - len(y), y.shape[1]), np.float32)])
     return y, int(sample_rate)
@@ -360,11 +396,19 @@ def _last_line(path: Path) -> str:
     return lines[-1] if lines else ""
 
 
-def render_video(out_path: str | os.PathLike, panels: Mapping[str, np.ndarray], fps: float = 15,
-                 size: tuple[int, int] = (360, 320), audio: str | os.PathLike | np.ndarray | None = None,
-                 audio_offset: float = 0.0, sample_rate: int | None = None,
-                 confidence: Mapping[str, np.ndarray] | None = None, speaker: str | None = None,
-                 legend: bool = True, poster: bool = False) -> Path:
+def render_video(
+    out_path: str | os.PathLike,
+    panels: Mapping[str, np.ndarray],
+    fps: float = 15,
+    size: tuple[int, int] = (360, 320),
+    audio: str | os.PathLike | np.ndarray | None = None,
+    audio_offset: float = 0.0,
+    sample_rate: int | None = None,
+    confidence: Mapping[str, np.ndarray] | None = None,
+    speaker: str | None = None,
+    legend: bool = True,
+    poster: bool = False,
+) -> Path:
     """Write the skeleton animation of `panels` (title -> (T, 104)) side by side as an mp4 a browser plays.
 
     Each panel is `size` = (h, w) under its title; below the panels, the speaker's name (`speaker`) and
@@ -397,21 +441,65 @@ def render_video(out_path: str | os.PathLike, panels: Mapping[str, np.ndarray], 
     track = None if audio is None else _audio_track(audio, audio_offset, sample_rate, duration)
     if track is None and not _warned_silent:
         _warned_silent = True
-        log.warning("no audio given: %s is written without an audio track (said once; later videos without "
-                    "audio are silent too)", out)
+        log.warning(
+            "no audio given: %s is written without an audio track (said once; later videos without "
+            "audio are silent too)",
+            out,
+        )
     exe = ffmpeg_exe()
     out.parent.mkdir(parents=True, exist_ok=True)
     partial = atomic.partial_path(out)
     with tempfile.TemporaryDirectory(prefix="pats-render-") as tmp:
-        cmd = [exe, "-hide_banner", "-nostats", "-loglevel", "error", "-y",
-               "-f", "rawvideo", "-pix_fmt", "bgr24", "-s", f"{width}x{height}", "-r", f"{fps}", "-i", "pipe:0"]
+        cmd = [
+            exe,
+            "-hide_banner",
+            "-nostats",
+            "-loglevel",
+            "error",
+            "-y",
+            "-f",
+            "rawvideo",
+            "-pix_fmt",
+            "bgr24",
+            "-s",
+            f"{width}x{height}",
+            "-r",
+            f"{fps}",
+            "-i",
+            "pipe:0",
+        ]
         if track is not None:
             wav = Path(tmp) / "audio.wav"
             sf.write(wav, track[0], track[1], subtype="FLOAT")
-            cmd += ["-i", str(wav), "-map", "0:v:0", "-map", "1:a:0",
-                    "-c:a", "aac", "-b:a", "128k", "-ar", str(VIDEO_AUDIO_RATE)]
-        cmd += ["-c:v", "libx264", "-preset", "medium", "-crf", "18", "-pix_fmt", "yuv420p",
-                "-movflags", "+faststart", "-f", "mp4", str(partial)]
+            cmd += [
+                "-i",
+                str(wav),
+                "-map",
+                "0:v:0",
+                "-map",
+                "1:a:0",
+                "-c:a",
+                "aac",
+                "-b:a",
+                "128k",
+                "-ar",
+                str(VIDEO_AUDIO_RATE),
+            ]
+        cmd += [
+            "-c:v",
+            "libx264",
+            "-preset",
+            "medium",
+            "-crf",
+            "18",
+            "-pix_fmt",
+            "yuv420p",
+            "-movflags",
+            "+faststart",
+            "-f",
+            "mp4",
+            str(partial),
+        ]
         errors = Path(tmp) / "stderr.txt"
         complete = False
         with open(errors, "wb") as err:
@@ -451,16 +539,26 @@ def poster_path(video: str | os.PathLike) -> Path:
 
 # ----------------------------------------------------------------------------------------- heatmap
 
+
 def _colormap(values01: np.ndarray, cmap: int = cv2.COLORMAP_VIRIDIS) -> np.ndarray:
     """(n,) values in [0, 1] to (n, 3) BGR uint8 colours."""
     v = np.clip(np.nan_to_num(values01, nan=0.0), 0, 1)
     return cv2.applyColorMap(np.round(v * 255).astype(np.uint8).reshape(-1, 1), cmap).reshape(-1, 3)
 
 
-def heatmap_grid(out_png: str | os.PathLike, matrix: np.ndarray, row_labels: Sequence[str],
-                 col_labels: Sequence[str], title: str = "", cell: int = 72, fmt: str = "{:.2f}",
-                 row_axis: str = "style", col_axis: str = "content (audio)",
-                 vmin: float | None = None, vmax: float | None = None) -> Path:
+def heatmap_grid(
+    out_png: str | os.PathLike,
+    matrix: np.ndarray,
+    row_labels: Sequence[str],
+    col_labels: Sequence[str],
+    title: str = "",
+    cell: int = 72,
+    fmt: str = "{:.2f}",
+    row_axis: str = "style",
+    col_axis: str = "content (audio)",
+    vmin: float | None = None,
+    vmax: float | None = None,
+) -> Path:
     """The style-content grid of Mix-StAGE Fig. 7 as a PNG: rows = style speaker, columns = audio speaker.
 
     Each cell is coloured by its value (viridis, `vmin`..`vmax`, default the finite range) with the
@@ -495,7 +593,7 @@ def heatmap_grid(out_png: str | os.PathLike, matrix: np.ndarray, row_labels: Seq
     ax = cv2.rotate(ax, cv2.ROTATE_90_COUNTERCLOCKWISE)
     y0 = max(0, top + rows * cell // 2 - ax.shape[0] // 2)
     hh = min(ax.shape[0], height - y0)
-    img[y0: y0 + hh, 4: 4 + ax.shape[1]] = ax[:hh]
+    img[y0 : y0 + hh, 4 : 4 + ax.shape[1]] = ax[:hh]
     colours = _colormap(((m - lo) / span).reshape(-1)).reshape(rows, cols, 3)
     for r in range(rows):
         _text(img, row_labels[r], (left - 8, top + r * cell + cell // 2 + 5), scale=0.5, anchor="right")
@@ -517,13 +615,13 @@ def heatmap_grid(out_png: str | os.PathLike, matrix: np.ndarray, row_labels: Seq
             lab = cv2.rotate(lab, cv2.ROTATE_90_COUNTERCLOCKWISE)
             ys = top - 6 - lab.shape[0]
             xs = cx - lab.shape[1] // 2
-            img[max(ys, 0): top - 6, xs: xs + lab.shape[1]] = lab[max(0, -ys):]
+            img[max(ys, 0) : top - 6, xs : xs + lab.shape[1]] = lab[max(0, -ys) :]
         else:
             _text(img, col_labels[c], (cx, top - 8), scale=0.45, anchor="center")
     # colour bar
     bx, by, bh = left + cols * cell + bar_gap, top, rows * cell
     ramp = _colormap(np.linspace(1, 0, bh)).reshape(bh, 1, 3)
-    img[by: by + bh, bx: bx + bar_w] = np.repeat(ramp, bar_w, axis=1)
+    img[by : by + bh, bx : bx + bar_w] = np.repeat(ramp, bar_w, axis=1)
     cv2.rectangle(img, (bx - 1, by - 1), (bx + bar_w, by + bh), _AXIS, 1)
     for frac in (0.0, 0.5, 1.0):
         yy = int(by + (1 - frac) * (bh - 1))
@@ -553,13 +651,21 @@ def tsne_embed(features: np.ndarray, seed: int = 0, perplexity: float = 30.0, ma
     from sklearn.manifold import TSNE
 
     perp = float(min(perplexity, max(1.0, (n - 1) / 3.0)))
-    tsne = TSNE(n_components=2, perplexity=perp, init="pca", random_state=seed, learning_rate="auto",
-                max_iter=max(250, int(max_iter)), method="exact" if n <= EXACT_TSNE_MAX else "barnes_hut")
+    tsne = TSNE(
+        n_components=2,
+        perplexity=perp,
+        init="pca",
+        random_state=seed,
+        learning_rate="auto",
+        max_iter=max(250, int(max_iter)),
+        method="exact" if n <= EXACT_TSNE_MAX else "barnes_hut",
+    )
     return tsne.fit_transform(x)
 
 
-def _legend(img: np.ndarray, items: Sequence[tuple[str, tuple[int, int, int]]], x: int, y: int,
-            line: bool = False) -> None:
+def _legend(
+    img: np.ndarray, items: Sequence[tuple[str, tuple[int, int, int]]], x: int, y: int, line: bool = False
+) -> None:
     """A boxed legend whose top-left is (x, y)."""
     if not items:
         return
@@ -577,9 +683,15 @@ def _legend(img: np.ndarray, items: Sequence[tuple[str, tuple[int, int, int]]], 
         _text(img, name, (x + 32, cy + 5), scale=0.45)
 
 
-def tsne_plot(out_png: str | os.PathLike, features: np.ndarray, labels: Sequence | np.ndarray, seed: int = 0,
-              title: str = "t-SNE of the gesture space", size: tuple[int, int] = (600, 760),
-              max_iter: int = 1000) -> Path:
+def tsne_plot(
+    out_png: str | os.PathLike,
+    features: np.ndarray,
+    labels: Sequence | np.ndarray,
+    seed: int = 0,
+    title: str = "t-SNE of the gesture space",
+    size: tuple[int, int] = (600, 760),
+    max_iter: int = 1000,
+) -> Path:
     """Fig. 2-style PNG: the t-SNE of `features` (N, D), one colour per label, legend on the right."""
     labels = np.asarray(labels)
     if len(labels) != len(features):
@@ -604,6 +716,7 @@ def tsne_plot(out_png: str | os.PathLike, features: np.ndarray, labels: Sequence
 
 # ------------------------------------------------------------------------------------------- curves
 
+
 def nice_ticks(lo: float, hi: float, n: int = 5) -> np.ndarray:
     """About `n` round tick values (1, 2, 5 x 10^k steps) covering [lo, hi]."""
     if not (math.isfinite(lo) and math.isfinite(hi)):
@@ -626,9 +739,14 @@ def _tick_label(v: float) -> str:
     return f"{v:.4g}"
 
 
-def loss_curves(out_png: str | os.PathLike, curves: Mapping[str, Sequence[tuple[float, float]]],
-                title: str = "loss", size: tuple[int, int] = (480, 720),
-                xlabel: str = "step", ylabel: str = "loss") -> Path:
+def loss_curves(
+    out_png: str | os.PathLike,
+    curves: Mapping[str, Sequence[tuple[float, float]]],
+    title: str = "loss",
+    size: tuple[int, int] = (480, 720),
+    xlabel: str = "step",
+    ylabel: str = "loss",
+) -> Path:
     """PNG of the training curves: one polyline per `curves` name (list of (step, value)), axes with
     ticks and grid, legend at the top right. Non-finite values are left out of a curve."""
     h, w = size
@@ -650,8 +768,10 @@ def loss_curves(out_png: str | os.PathLike, curves: Mapping[str, Sequence[tuple[
     ylo, yhi = float(yt[0]), float(yt[-1]) if yt[-1] > yt[0] else float(yt[0]) + 1
 
     def px(x: float | np.ndarray, y: float | np.ndarray) -> tuple[Any, Any]:  # numpy floats for numbers
-        return (x0 + (np.asarray(x) - xlo) / (xhi - xlo) * (x1 - x0),
-                y1 - (np.asarray(y) - ylo) / (yhi - ylo) * (y1 - y0))
+        return (
+            x0 + (np.asarray(x) - xlo) / (xhi - xlo) * (x1 - x0),
+            y1 - (np.asarray(y) - ylo) / (yhi - ylo) * (y1 - y0),
+        )
 
     _text(img, title, ((x0 + x1) // 2, 28), scale=0.65, thickness=2, anchor="center")
     for v in xt:
@@ -694,9 +814,12 @@ def _inline(text: str) -> str:
     """Escaped text with the Markdown our tables write inline: `code` and **bold**."""
     out, pos = [], 0
     for m in _INLINE.finditer(text):
-        out.append(html.escape(text[pos:m.start()]))
-        out.append(f"<code>{html.escape(m.group(1))}</code>" if m.group(1) is not None
-                   else f"<strong>{html.escape(m.group(2))}</strong>")
+        out.append(html.escape(text[pos : m.start()]))
+        out.append(
+            f"<code>{html.escape(m.group(1))}</code>"
+            if m.group(1) is not None
+            else f"<strong>{html.escape(m.group(2))}</strong>"
+        )
         pos = m.end()
     out.append(html.escape(text[pos:]))
     return "".join(out)
@@ -748,8 +871,13 @@ figure{display:inline-block;margin:.5em 1em .5em 0;vertical-align:top}figcaption
 img,video{max-width:100%;border:1px solid #ddd}code{background:#f6f6f6;padding:0 .2em}"""
 
 
-def write_report(out_html: str | os.PathLike, title: str, facts: Mapping[str, str], tables_md: str,
-                 media: Sequence[str | os.PathLike]) -> Path:
+def write_report(
+    out_html: str | os.PathLike,
+    title: str,
+    facts: Mapping[str, str],
+    tables_md: str,
+    media: Sequence[str | os.PathLike],
+) -> Path:
     """Write one self-contained HTML page of a run: its facts, its tables (Markdown, see `markdown_html`),
     and its pictures and videos (files beside the page, linked by relative path, so the folder can move).
     Videos play in a browser (`render_video` writes H.264), under their poster where one lies beside them
@@ -762,16 +890,25 @@ def write_report(out_html: str | os.PathLike, title: str, facts: Mapping[str, st
         rel = html.escape(os.path.relpath(path, out.parent).replace(os.sep, "/"), quote=True)
         if path.suffix == ".mp4":
             still = poster_path(path)
-            cover = (f' poster="{html.escape(os.path.relpath(still, out.parent).replace(os.sep, "/"), quote=True)}"'
-                     if still.is_file() else "")
-            figures.append(f'<figure><video controls preload="metadata"{cover} src="{rel}"></video>'
-                           f"<figcaption>{html.escape(path.stem)}</figcaption></figure>")
+            cover = (
+                f' poster="{html.escape(os.path.relpath(still, out.parent).replace(os.sep, "/"), quote=True)}"'
+                if still.is_file()
+                else ""
+            )
+            figures.append(
+                f'<figure><video controls preload="metadata"{cover} src="{rel}"></video>'
+                f"<figcaption>{html.escape(path.stem)}</figcaption></figure>"
+            )
         elif path.suffix == ".png":
-            figures.append(f'<figure><img src="{rel}" alt="{html.escape(path.stem)}">'
-                           f"<figcaption>{html.escape(path.stem)}</figcaption></figure>")
-    page = (f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>'
-            f"<style>{_REPORT_CSS}</style></head><body>\n<h1>{html.escape(title)}</h1>\n"
-            f'<table class="facts">{rows}</table>\n<h2>Results</h2>\n{markdown_html(tables_md)}\n'
-            f"<h2>Pictures</h2>\n{''.join(figures)}\n</body></html>\n")
+            figures.append(
+                f'<figure><img src="{rel}" alt="{html.escape(path.stem)}">'
+                f"<figcaption>{html.escape(path.stem)}</figcaption></figure>"
+            )
+    page = (
+        f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>'
+        f"<style>{_REPORT_CSS}</style></head><body>\n<h1>{html.escape(title)}</h1>\n"
+        f'<table class="facts">{rows}</table>\n<h2>Results</h2>\n{markdown_html(tables_md)}\n'
+        f"<h2>Pictures</h2>\n{''.join(figures)}\n</body></html>\n"
+    )
     atomic.write_text(page, out)
     return out

@@ -24,6 +24,7 @@
   With unequal counts, a collective operation after the last batch may wait on the ranks that have one
   batch fewer: use `torch.distributed.algorithms.join.Join` or drop the last batch there.
 """
+
 from __future__ import annotations
 
 import math
@@ -51,8 +52,15 @@ def _check_rank(num_replicas: int, rank: int) -> None:
 class BalancedBatchSampler(Sampler[list[int]]):
     """Batches of window indices holding the dataset's speakers as evenly as possible (module doc)."""
 
-    def __init__(self, dataset: PATSDataset, batch_size: int, seed: int = 0, batches: int | None = None,
-                 num_replicas: int = 1, rank: int = 0):
+    def __init__(
+        self,
+        dataset: PATSDataset,
+        batch_size: int,
+        seed: int = 0,
+        batches: int | None = None,
+        num_replicas: int = 1,
+        rank: int = 0,
+    ):
         if int(batch_size) < 1:
             raise ValueError(f"batch_size must be at least 1, not {batch_size}")
         _check_rank(num_replicas, rank)
@@ -66,12 +74,17 @@ class BalancedBatchSampler(Sampler[list[int]]):
         share = math.ceil(self.batch_size / n_spk)
         for name, pool in zip(self.speakers, self.pools):
             if len(pool) == 0:
-                raise ValueError(f"speaker {name!r} has no window in {_split_name(dataset)} "
-                                 f"(window {getattr(dataset, 'window', '?')} frames): it cannot be balanced in")
+                raise ValueError(
+                    f"speaker {name!r} has no window in {_split_name(dataset)} "
+                    f"(window {getattr(dataset, 'window', '?')} frames): it cannot be balanced in"
+                )
         for name, pool in zip(self.speakers, self.pools):
             if len(pool) < share:
-                warnings.warn(f"speaker {name!r} has {len(pool)} windows, fewer than its {share} per batch: "
-                              "its windows repeat within a batch", stacklevel=2)
+                warnings.warn(
+                    f"speaker {name!r} has {len(pool)} windows, fewer than its {share} per batch: "
+                    "its windows repeat within a batch",
+                    stacklevel=2,
+                )
         self.batches = max(1, len(styles) // self.batch_size) if batches is None else int(batches)
         if self.batches < 1:
             raise ValueError(f"batches must be at least 1, not {batches}")
@@ -99,10 +112,10 @@ class BalancedBatchSampler(Sampler[list[int]]):
                     if pos[s] == len(orders[s]):
                         orders[s], pos[s] = rng.permutation(self.pools[s]), 0
                     take = min(need, len(orders[s]) - pos[s])
-                    batch += orders[s][pos[s]:pos[s] + take].tolist()
+                    batch += orders[s][pos[s] : pos[s] + take].tolist()
                     pos[s] += take
                     need -= take
-            yield [int(i) for i in rng.permutation(batch)[self.rank::self.num_replicas]]
+            yield [int(i) for i in rng.permutation(batch)[self.rank :: self.num_replicas]]
 
 
 class DistributedWindowSampler(Sampler[int]):
@@ -126,4 +139,4 @@ class DistributedWindowSampler(Sampler[int]):
             order = np.random.default_rng([self.seed, self.epoch]).permutation(self.n)
         else:
             order = np.arange(self.n)
-        return iter(order[self.rank::self.num_replicas].tolist())
+        return iter(order[self.rank :: self.num_replicas].tolist())

@@ -2,6 +2,7 @@
 virtual), the split and the modalities, resolved into units (interval, requested speaker) with their
 lengths, and their rows read with the speaker's transform. `PATSDataset` and `compute_stats` share it;
 it needs neither torch nor, until a selection is built, pandas."""
+
 from __future__ import annotations
 
 import math
@@ -23,8 +24,15 @@ if TYPE_CHECKING:  # pandas is imported when a selection is built
 FPS = 15
 DEFAULT_MODALITIES: tuple[str, ...] = ("pose/normalize", "audio/log_mel_400")
 #: Keys with one row per 15-fps pose frame.
-FRAME_KEYS: tuple[str, ...] = ("pose/data", "pose/normalize", "pose/confidence", "audio/silence",
-                               "text/tokens", "text/bert", "text/w2v")
+FRAME_KEYS: tuple[str, ...] = (
+    "pose/data",
+    "pose/normalize",
+    "pose/confidence",
+    "audio/silence",
+    "text/tokens",
+    "text/bert",
+    "text/w2v",
+)
 #: Keys at an audio frame rate.
 AUDIO_KEYS: tuple[str, ...] = ("audio/log_mel_400", "audio/log_mel_512")
 #: Keys whose items are integer ids (int64 tensors); every other key gives a float tensor.
@@ -38,8 +46,12 @@ Source = Any
 
 # ----------------------------------------------------------------------------------------- sources
 
-def open_source(source: str | os.PathLike | Source, speakers: str | Iterable[str] | None = None,
-                modalities: str | Iterable[str] | None = None) -> Source:
+
+def open_source(
+    source: str | os.PathLike | Source,
+    speakers: str | Iterable[str] | None = None,
+    modalities: str | Iterable[str] | None = None,
+) -> Source:
     """A Corpus or Release object as it is; a path: a pats corpus folder (corpus.json) or a PATS release.
 
     For a release folder, `speakers` (names; "all" or None: every speaker) limits what is read to those
@@ -49,15 +61,20 @@ def open_source(source: str | os.PathLike | Source, speakers: str | Iterable[str
     if isinstance(source, (str, os.PathLike)):
         path = Path(source)
         if not path.exists():
-            raise FileNotFoundError(f"{path}: no such folder; give a pats corpus folder (`pats ingest` or "
-                                    "`pats import` writes one) or a PATS release folder")
+            raise FileNotFoundError(
+                f"{path}: no such folder; give a pats corpus folder (`pats ingest` or "
+                "`pats import` writes one) or a PATS release folder"
+            )
         if not path.is_dir():
-            raise NotADirectoryError(f"{path}: a file, not a folder; give a pats corpus folder or a PATS release "
-                                     "folder")
+            raise NotADirectoryError(
+                f"{path}: a file, not a folder; give a pats corpus folder or a PATS release folder"
+            )
         if (path / shards.CORPUS_JSON).is_file():
             from .corpus import Corpus
+
             return Corpus(path)
         from .release import Release  # imported here: only a release folder needs it
+
         names = None
         if speakers is not None and speakers != "all":
             names = [speakers] if isinstance(speakers, str) else [str(s) for s in speakers]
@@ -104,8 +121,9 @@ def _usable_rows(manifest: pd.DataFrame) -> pd.DataFrame:
     return manifest[manifest["status"].astype(str).isin(_USABLE)]
 
 
-def resolve_speakers(manifest: pd.DataFrame, speakers: str | Iterable[str],
-                     known: Iterable[str] | None = None) -> list[tuple[str, str, str | None]]:
+def resolve_speakers(
+    manifest: pd.DataFrame, speakers: str | Iterable[str], known: Iterable[str] | None = None
+) -> list[tuple[str, str, str | None]]:
     """(name, speaker whose rows it uses, transform or None) per requested name, in the requested order.
 
     A name present in the manifest is used as it is (a release's own `x|mirror` rows included); else
@@ -132,8 +150,10 @@ def resolve_speakers(manifest: pd.DataFrame, speakers: str | Iterable[str],
             out.append((name, base, tf.check(transform)))
             continue
         have = ", ".join(pats_order(s for s in (known or present) if "|" not in s)) or "none"
-        raise ValueError(f"speaker {name!r} is not in this source (speakers present: {have}; "
-                         f"each also as name|{'/'.join(tf.TRANSFORMS)})")
+        raise ValueError(
+            f"speaker {name!r} is not in this source (speakers present: {have}; "
+            f"each also as name|{'/'.join(tf.TRANSFORMS)})"
+        )
     return out
 
 
@@ -170,8 +190,9 @@ def _sample_rates(rows: pd.DataFrame) -> np.ndarray:
     return sr
 
 
-def _read_each(source: Source, ids: list[str], key: str, starts: np.ndarray, out: np.ndarray,
-               slots: Sequence[int]) -> None:
+def _read_each(
+    source: Source, ids: list[str], key: str, starts: np.ndarray, out: np.ndarray, slots: Sequence[int]
+) -> None:
     """`read_batch` for a source that has only `read`: window by window."""
     n = out.shape[1]
     for slot, iid, s in zip(slots, ids, np.asarray(starts).tolist()):
@@ -180,12 +201,19 @@ def _read_each(source: Source, ids: list[str], key: str, starts: np.ndarray, out
 
 # ----------------------------------------------------------------------------------- the selection
 
+
 class Selection:
     """The units of a dataset, (interval, requested speaker) pairs, as arrays, and reading their rows with
     the speaker's transform applied. Shared by PATSDataset and compute_stats."""
 
-    def __init__(self, source: Source, speakers: str | Iterable[str], split: str | Iterable[str] | None,
-                 modalities: str | Iterable[str], in_memory: bool = False):
+    def __init__(
+        self,
+        source: Source,
+        speakers: str | Iterable[str],
+        split: str | Iterable[str] | None,
+        modalities: str | Iterable[str],
+        in_memory: bool = False,
+    ):
         import pandas as pd
 
         self.source = source
@@ -212,10 +240,16 @@ class Selection:
         parts = []
         for style, (_name, src, transform) in enumerate(self.resolved):
             part = rows[rows["speaker"].astype(str) == src]
-            parts.append(pd.DataFrame({
-                "src_id": part["interval_id"].astype(str).to_numpy(),
-                "style": style, "transform": transform or "",
-            }, index=part.index))
+            parts.append(
+                pd.DataFrame(
+                    {
+                        "src_id": part["interval_id"].astype(str).to_numpy(),
+                        "style": style,
+                        "transform": transform or "",
+                    },
+                    index=part.index,
+                )
+            )
         units = pd.concat(parts) if parts else pd.DataFrame(columns=["src_id", "style", "transform"])
         base = rows.loc[units.index]
         self.src_id = units["src_id"].to_numpy(object)
@@ -256,7 +290,7 @@ class Selection:
             cat = np.empty((total,) + probe.shape[1:], dtype)
             for sid, off in offsets.items():
                 x = np.asarray(self.source.read(sid, key))
-                cat[off:off + len(x)] = x
+                cat[off : off + len(x)] = x
             mem[key] = (cat, np.array([offsets[sid] for sid in self.src_id], np.int64))
         self._mem = mem
         self._extra = {}
@@ -268,7 +302,7 @@ class Selection:
         """Rows [a, b) of `key` of unit u as stored (no transform), 0 <= a <= b."""
         if self._mem is not None and key in self._mem:
             cat, off = self._mem[key]
-            return cat[off[u] + a:off[u] + min(b, int(self.length[key][u]))]
+            return cat[off[u] + a : off[u] + min(b, int(self.length[key][u]))]
         x = np.asarray(self.source.read(self.src_id[u], key, a, b))
         return x.astype(self.dtypes[key], copy=False) if key in self.dtypes else x
 
@@ -316,7 +350,7 @@ class Selection:
             x, m = out[j], int(length[j] - starts[j])  # rows [a, L) are the last m of those read
             last = x[n - 1].copy()
             if m:
-                x[:m] = x[n - m:].copy()
+                x[:m] = x[n - m :].copy()
             x[m:] = last
         if not every:
             for j in np.flatnonzero(~readable).tolist():

@@ -1,4 +1,5 @@
 """HDF5 shards: many intervals per file, written atomically, and the corpus manifest derived from them."""
+
 from __future__ import annotations
 
 import json
@@ -48,21 +49,41 @@ GROUPS: tuple[str, ...] = tuple(dict.fromkeys(g for g, *_ in KEYS.values()))
 GROUP_KEYS: dict[str, list[str]] = {g: [k for k, v in KEYS.items() if v[0] == g] for g in GROUPS}
 #: The modality each group belongs to; a missing modality leaves all its groups empty.
 MODALITY: dict[str, str] = {
-    "pose": "pose", "log_mel_400": "audio", "log_mel_512": "audio", "silence": "audio",
-    "tokens": "text", "bert": "text", "w2v": "text", "words": "text",
+    "pose": "pose",
+    "log_mel_400": "audio",
+    "log_mel_512": "audio",
+    "silence": "audio",
+    "tokens": "text",
+    "bert": "text",
+    "w2v": "text",
+    "words": "text",
 }
 #: Wider dtypes a shard may hold a key in, declared in its `dtypes` attribute (and in corpus.json): a
 #: lossless import of the PATS release keeps its float64 arrays and int64 tokens.
 WIDE_DTYPES: dict[str, tuple[type, ...]] = {
-    **{k: (np.float64,) for k, v in KEYS.items() if v[2] is np.float32}, "text/tokens": (np.int64,),
+    **{k: (np.float64,) for k, v in KEYS.items() if v[2] is np.float32},
+    "text/tokens": (np.int64,),
 }
 #: Groups that a corpus may lack entirely (ingest computes no BERT or word2vec features; an import of the
 #: PATS release has them): length 0 for every interval, and reading them is an error, not an empty array.
 OPTIONAL_GROUPS: tuple[str, ...] = ("bert", "w2v")
 #: Manifest columns, in order. `<group>_offset` / `<group>_length` locate each group's rows in the shard.
 MANIFEST_COLUMNS: tuple[str, ...] = (
-    "row", "interval_id", "speaker", "video", "dataset", "split", "start", "end", "duration", "status",
-    "missing", "shard", "n_frames", "fps_source", "audio_sr",
+    "row",
+    "interval_id",
+    "speaker",
+    "video",
+    "dataset",
+    "split",
+    "start",
+    "end",
+    "duration",
+    "status",
+    "missing",
+    "shard",
+    "n_frames",
+    "fps_source",
+    "audio_sr",
 ) + tuple(f"{g}_{k}" for g in GROUPS for k in ("offset", "length"))
 
 
@@ -127,8 +148,14 @@ class ShardWriter:
             self._h5.attrs["dtypes"] = json.dumps(declared, sort_keys=True)
         self._sizes = {g: 0 for g in GROUPS}
         for key, (_, shape, dtype, chunk) in KEYS.items():
-            self._h5.create_dataset(key, shape=(0,) + shape, maxshape=(None,) + shape,
-                                    dtype=self._dtypes.get(key, dtype), chunks=(chunk,) + shape, track_times=False)
+            self._h5.create_dataset(
+                key,
+                shape=(0,) + shape,
+                maxshape=(None,) + shape,
+                dtype=self._dtypes.get(key, dtype),
+                chunks=(chunk,) + shape,
+                track_times=False,
+            )
         self._records: list[dict] = []
         self._pending: dict[str, list[np.ndarray]] = {key: [] for key in KEYS}
         self._pending_bytes = 0
@@ -171,15 +198,14 @@ class ShardWriter:
                 ds = self._h5[key]
                 a = np.concatenate(parts) if len(parts) > 1 else parts[0]
                 ds.resize(len(ds) + len(a), axis=0)
-                ds[len(ds) - len(a):] = a
+                ds[len(ds) - len(a) :] = a
                 parts.clear()
         self._pending_bytes = 0
 
     def close(self) -> None:
         """Write the index, flush to disk and move the file to its final name."""
         self._flush()
-        self._h5.create_dataset(_INDEX, data=json.dumps(self._records, sort_keys=True), dtype=_STR,
-                                track_times=False)
+        self._h5.create_dataset(_INDEX, data=json.dumps(self._records, sort_keys=True), dtype=_STR, track_times=False)
         self._h5.flush()
         image = self._h5.id.get_file_image()
         self._h5.close()

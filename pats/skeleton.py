@@ -3,6 +3,7 @@
 Everything that needs a joint index (parsing, normalisation, masks, mirroring, drawing) reads it
 from here, so the magic numbers of the original code appear in one place only.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -15,7 +16,16 @@ def _hand(side: str) -> tuple[str, ...]:
 
 
 BODY_JOINTS: tuple[str, ...] = (
-    "Neck", "RShoulder", "RElbow", "RWrist", "LShoulder", "LElbow", "LWrist", "Nose", "REye", "LEye",
+    "Neck",
+    "RShoulder",
+    "RElbow",
+    "RWrist",
+    "LShoulder",
+    "LElbow",
+    "LWrist",
+    "Nose",
+    "REye",
+    "LEye",
 )
 #: The 52 joint names in PATS order: 10 body joints, 21 left-hand points, 21 right-hand points.
 JOINTS: tuple[str, ...] = BODY_JOINTS + _hand("L") + _hand("R")

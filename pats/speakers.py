@@ -5,15 +5,38 @@ ids of the original loader for `speaker=['all']` and the classes of the 25-way s
 inception score. A speaker name may carry a transform, `base|transform` (e.g. `lec_cosmic|mirror`): its
 global id is the base speaker's.
 """
+
 from __future__ import annotations
 
 from collections.abc import Iterable
 
 #: The 25 PATS speakers; position = global speaker id.
 PATS_SPEAKERS: tuple[str, ...] = (
-    "oliver", "jon", "conan", "rock", "chemistry", "ellen", "almaram", "angelica", "seth", "shelly",
-    "colbert", "corden", "fallon", "huckabee", "maher", "lec_cosmic", "lec_evol", "lec_hist", "lec_law",
-    "minhaj", "ytch_charisma", "ytch_dating", "ytch_prof", "bee", "noah",
+    "oliver",
+    "jon",
+    "conan",
+    "rock",
+    "chemistry",
+    "ellen",
+    "almaram",
+    "angelica",
+    "seth",
+    "shelly",
+    "colbert",
+    "corden",
+    "fallon",
+    "huckabee",
+    "maher",
+    "lec_cosmic",
+    "lec_evol",
+    "lec_hist",
+    "lec_law",
+    "minhaj",
+    "ytch_charisma",
+    "ytch_dating",
+    "ytch_prof",
+    "bee",
+    "noah",
 )
 
 _IDS = {name: i for i, name in enumerate(PATS_SPEAKERS)}

@@ -1,4 +1,5 @@
 """Train/dev/test splits of a corpus: predefined, seeded ratios grouped by video, or from a file."""
+
 from __future__ import annotations
 
 import hashlib
@@ -83,8 +84,10 @@ def predefined(manifest: pd.DataFrame) -> pd.Series:
     """The interval table's `dataset` column."""
     bad = manifest.loc[~manifest["dataset"].isin(SPLITS), "dataset"].unique()
     if len(bad):
-        raise SplitError(f"the interval table's dataset column holds {', '.join(map(repr, bad[:5]))}, "
-                         "not only train/dev/test: use --by ratio or --by file")
+        raise SplitError(
+            f"the interval table's dataset column holds {', '.join(map(repr, bad[:5]))}, "
+            "not only train/dev/test: use --by ratio or --by file"
+        )
     return manifest["dataset"].astype(object)
 
 
@@ -95,8 +98,14 @@ def missing_splits(manifest: pd.DataFrame, speakers: Sequence[str]) -> list[str]
     return [f"{s}: {p}" for s in speakers for p in SPLITS if (s, p) not in have]
 
 
-def split(corpus: str | os.PathLike, by: str = "predefined", ratios: Sequence[float] = (0.7, 0.1), seed: int = 0,
-          file: str | os.PathLike | None = None, speakers: Sequence[str] | None = None) -> Corpus:
+def split(
+    corpus: str | os.PathLike,
+    by: str = "predefined",
+    ratios: Sequence[float] = (0.7, 0.1),
+    seed: int = 0,
+    file: str | os.PathLike | None = None,
+    speakers: Sequence[str] | None = None,
+) -> Corpus:
     """Assign train/dev/test to every ingested interval and write it into the corpus manifest."""
     _check_ratios(ratios)
     c = Corpus(corpus)
@@ -124,8 +133,12 @@ def split(corpus: str | os.PathLike, by: str = "predefined", ratios: Sequence[fl
             raise SplitError("a requested speaker would have no data in a split: " + "; ".join(gaps))
     shards.write_csv_atomic(m, c.path / shards.MANIFEST)
     info = dict(c.info)
-    info["split"] = {"by": by, "ratios": list(map(float, ratios)) if by == "ratio" else None,
-                     "seed": seed if by == "ratio" else None, "file": str(file) if by == "file" else None,
-                     "digest": split_digest(m)}
+    info["split"] = {
+        "by": by,
+        "ratios": list(map(float, ratios)) if by == "ratio" else None,
+        "seed": seed if by == "ratio" else None,
+        "file": str(file) if by == "file" else None,
+        "digest": split_digest(m),
+    }
     shards.write_text_atomic(json.dumps(info, indent=2, sort_keys=True) + "\n", Path(c.path) / shards.CORPUS_JSON)
     return Corpus(c.path)

@@ -1,4 +1,5 @@
 """Normalisation statistics of a speaker set: per-feature mean and variance, cached with the corpus."""
+
 from __future__ import annotations
 
 import hashlib
@@ -30,7 +31,7 @@ class _Moments:
         n = self.n + nb
         delta = mb - self.mean
         self.mean = self.mean + delta * (nb / n)
-        self.m2 = self.m2 + m2b + delta ** 2 * (self.n * nb / n)
+        self.m2 = self.m2 + m2b + delta**2 * (self.n * nb / n)
         self.n = n
 
     @property
@@ -77,9 +78,14 @@ def _stats_digest(source: Source, sel: Selection, split: str | Iterable[str] | N
     table = m[[c for c in cols if c in m]].astype(str)
     manifest_digest = hashlib.sha256(table.to_csv(index=False).encode()).hexdigest()
     splits = _splits(split)
-    request = {"version": 1, "speakers": sorted(sel.speakers), "modalities": sorted(sel.keys),
-               "split": sorted(splits) if splits is not None else None,
-               "window": int(window), "manifest": manifest_digest}
+    request = {
+        "version": 1,
+        "speakers": sorted(sel.speakers),
+        "modalities": sorted(sel.keys),
+        "split": sorted(splits) if splits is not None else None,
+        "window": int(window),
+        "manifest": manifest_digest,
+    }
     return hashlib.sha256(json.dumps(request, sort_keys=True).encode()).hexdigest()[:24]
 
 
@@ -92,9 +98,14 @@ def _cache_dir(source: Source, cache_dir: str | os.PathLike | None) -> Path | No
     return None
 
 
-def stats_path(source: str | os.PathLike | Source, speakers: str | Iterable[str] = "all",
-               modalities: str | Iterable[str] = DEFAULT_MODALITIES, split: str | Iterable[str] | None = "train",
-               window: int = 64, cache_dir: str | os.PathLike | None = None) -> Path | None:
+def stats_path(
+    source: str | os.PathLike | Source,
+    speakers: str | Iterable[str] = "all",
+    modalities: str | Iterable[str] = DEFAULT_MODALITIES,
+    split: str | Iterable[str] | None = "train",
+    window: int = 64,
+    cache_dir: str | os.PathLike | None = None,
+) -> Path | None:
     """Where compute_stats caches these statistics (None: not cached)."""
     source = open_source(source, speakers, modalities)
     folder = _cache_dir(source, cache_dir)
@@ -108,17 +119,24 @@ def read_stats(path: str | os.PathLike) -> dict[str, tuple[np.ndarray, np.ndarra
     """A statistics file (ours or a Mix-StAGE muvar file): key -> (mean, var), as float32 (1, 1, F)."""
     out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     with h5py.File(path, "r") as f:
+
         def visit(name: str, obj: h5py.Group | h5py.Dataset) -> None:
             if isinstance(obj, h5py.Group) and "mean" in obj and "var" in obj:
                 out[name] = (obj["mean"][()].astype(np.float32), obj["var"][()].astype(np.float32))
+
         f.visititems(visit)
     return out
 
 
-def compute_stats(source: str | os.PathLike | Source, speakers: str | Iterable[str] = "all",
-                  modalities: str | Iterable[str] = DEFAULT_MODALITIES, split: str | Iterable[str] | None = "train",
-                  window: int = 64, cache_dir: str | os.PathLike | None = None,
-                  recompute: bool = False) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def compute_stats(
+    source: str | os.PathLike | Source,
+    speakers: str | Iterable[str] = "all",
+    modalities: str | Iterable[str] = DEFAULT_MODALITIES,
+    split: str | Iterable[str] | None = "train",
+    window: int = 64,
+    cache_dir: str | os.PathLike | None = None,
+    recompute: bool = False,
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Per-feature mean and (population) variance of each float modality, key -> (mean, var), float32 arrays
     of shape (1, 1, F) over the full F features (the layout of Mix-StAGE's muvar files).
 
@@ -145,8 +163,9 @@ def compute_stats(source: str | os.PathLike | Source, speakers: str | Iterable[s
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
         with atomic.replacing(path, unique=True) as tmp, h5py.File(tmp, "w") as f:
-            f.attrs["request"] = json.dumps({"speakers": sel.speakers, "modalities": list(sel.keys),
-                                             "split": _splits(split), "window": int(window)})
+            f.attrs["request"] = json.dumps(
+                {"speakers": sel.speakers, "modalities": list(sel.keys), "split": _splits(split), "window": int(window)}
+            )
             for key, (mean, var, n) in result.items():
                 f.create_dataset(f"{key}/mean", data=mean)
                 f.create_dataset(f"{key}/var", data=var)

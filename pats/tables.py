@@ -11,6 +11,7 @@ marks a model better than the mean-pose reference at p < 0.1. The paper's own nu
 brackets where a row matches. A run's table (:func:`run_table`) headlines each model's margin over the
 strongest trivial control, over its own shuffled-audio control and against the oracle.
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Sequence
@@ -37,8 +38,17 @@ TRANSFER_CONTROLS = ("target_mean_pose", "target_random_window")
 #: audio, the audio-determined pose of a synthetic corpus, and the style-transfer controls.
 CONTROLS = TRIVIAL + ("shuffled_audio", "oracle") + TRANSFER_CONTROLS
 #: Pooled metrics shown in a run's second table, in order (those a run has).
-METRIC_COLUMNS = ("pck", "f1", "f1_macro", "diversity", "diversity_within", "fid", "l1", "beat_consistency",
-                  "timing_f1")
+METRIC_COLUMNS = (
+    "pck",
+    "f1",
+    "f1_macro",
+    "diversity",
+    "diversity_within",
+    "fid",
+    "l1",
+    "beat_consistency",
+    "timing_f1",
+)
 TRANSFER_COLUMNS = ("transfer_acc", "is", "transfer_acc_motion", "is_motion")
 #: The official code's metrics (pats.bench.EXPRESSIVE_METRICS), shown under the official protocol.
 EXPRESSIVE_COLUMNS = ("spatialNorm", "spatial", "energy", "power", "w1_velocity", "w1_acceleration")
@@ -84,6 +94,7 @@ def audio_test(shuffled_run: dict | None, speaker: str | None = None) -> dict | 
 
     def pick(x: dict) -> Any:
         return x["pooled"] if speaker is None else x["per_speaker"].get(speaker)
+
     own = [pick(p["own"]) for p in perms]
     null = [pick(p["null"]) for p in perms]
     if any(v is None for v in own) or any(v is None for v in null):
@@ -92,9 +103,14 @@ def audio_test(shuffled_run: dict | None, speaker: str | None = None) -> dict | 
     own_m = float(np.mean(own))
     null_m = np.mean([np.asarray(v[:k], np.float64) for v in null], axis=0)
     p = (1 + int((null_m >= own_m).sum())) / (1 + k)
-    return {"diff": own_m - float(null_m.mean()), "own": own_m, "null_mean": float(null_m.mean()),
-            "null_ci": [float(np.percentile(null_m, 2.5)), float(np.percentile(null_m, 97.5))], "p": p,
-            "permutations": k}
+    return {
+        "diff": own_m - float(null_m.mean()),
+        "own": own_m,
+        "null_mean": float(null_m.mean()),
+        "null_ci": [float(np.percentile(null_m, 2.5)), float(np.percentile(null_m, 97.5))],
+        "p": p,
+        "permutations": k,
+    }
 
 
 def headline(runs: dict) -> dict:
@@ -119,14 +135,15 @@ def headline(runs: dict) -> dict:
 
 
 def _line(name: str, ref: str, b: dict) -> str:
-    return (f"- {name} - {ref}: {b['diff']:+.3f} (95% CI {b['ci'][0]:+.3f} to {b['ci'][1]:+.3f}), "
-            f"p = {b['p']:.3f}")
+    return f"- {name} - {ref}: {b['diff']:+.3f} (95% CI {b['ci'][0]:+.3f} to {b['ci'][1]:+.3f}), p = {b['p']:.3f}"
 
 
 def _audio_line(name: str, t: dict) -> str:
-    return (f"- {name} uses the audio? PCK on the matched audio minus its mean over {t['permutations']} re-pairings "
-            f"of audio and test intervals: {t['diff']:+.3f} (re-pairings' 95% range {t['null_ci'][0]:.3f} to "
-            f"{t['null_ci'][1]:.3f}, matched {t['own']:.3f}), permutation p = {t['p']:.3f}")
+    return (
+        f"- {name} uses the audio? PCK on the matched audio minus its mean over {t['permutations']} re-pairings "
+        f"of audio and test intervals: {t['diff']:+.3f} (re-pairings' 95% range {t['null_ci'][0]:.3f} to "
+        f"{t['null_ci'][1]:.3f}, matched {t['own']:.3f}), permutation p = {t['p']:.3f}"
+    )
 
 
 def _uses_audio(shuffled_run: dict | None, run: dict | None, speaker: str | None) -> tuple[float, float] | None:
@@ -141,8 +158,14 @@ def _uses_audio(shuffled_run: dict | None, run: dict | None, speaker: str | None
     return None
 
 
-def run_table(summary: dict, speakers: list[str], label: str, runs: dict | None = None,
-              head: dict | None = None, protocol: str = "paper") -> str:
+def run_table(
+    summary: dict,
+    speakers: list[str],
+    label: str,
+    runs: dict | None = None,
+    head: dict | None = None,
+    protocol: str = "paper",
+) -> str:
     """One bench run. With ``runs``, a headline first: per model, the seed-and-interval bootstrap of its pooled
     PCK against the strongest trivial control, its shuffled-audio control and the oracle. Then PCK and F1 per
     speaker and pooled, one row per model and control; the pooled motion and timing metrics (with
@@ -156,8 +179,11 @@ def run_table(summary: dict, speakers: list[str], label: str, runs: dict | None 
         head = headline(runs) if head is None else head
         best = strongest_trivial(runs)
         if head:
-            lines += [f"Headline: pooled PCK of each model minus a control's (paired bootstrap over training seeds "
-                      f"and test intervals, {BOOTSTRAP_N} resamples); strongest trivial control: {best or '—'}.", ""]
+            lines += [
+                f"Headline: pooled PCK of each model minus a control's (paired bootstrap over training seeds "
+                f"and test intervals, {BOOTSTRAP_N} resamples); strongest trivial control: {best or '—'}.",
+                "",
+            ]
             for name, d in head.items():
                 for key in ("strongest_trivial", "shuffled_audio", "oracle"):
                     if key in d:
@@ -166,10 +192,13 @@ def run_table(summary: dict, speakers: list[str], label: str, runs: dict | None 
                     lines.append(_audio_line(name, d["audio_permutation"]))
             lines.append("")
     style = {n: s for n, s in summary.items() if "pooled" in s}
-    lines += [f"Style preservation, {len(speakers)} speakers ({label}); mean ± std over seeds; "
-              "'pooled' = all test frames (the paper's Mean rows).", "",
-              "| model | " + " | ".join(f"{c} PCK | {c} F1" for c in cols) + " |",
-              "|---|" + "---|---|" * len(cols)]
+    lines += [
+        f"Style preservation, {len(speakers)} speakers ({label}); mean ± std over seeds; "
+        "'pooled' = all test frames (the paper's Mean rows).",
+        "",
+        "| model | " + " | ".join(f"{c} PCK | {c} F1" for c in cols) + " |",
+        "|---|" + "---|---|" * len(cols),
+    ]
     for name, s in style.items():
         cells = []
         for c in cols:
@@ -178,35 +207,54 @@ def run_table(summary: dict, speakers: list[str], label: str, runs: dict | None 
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     metric_cols = [m for m in METRIC_COLUMNS if any(m in s["pooled"] for s in style.values())]
     if style and metric_cols:
-        lines += ["", "Pooled metrics (mean ± std over seeds): f1_macro per speaker, diversity_within about each "
-                  "speaker's own mean, fid in z-space; beat_consistency and timing_f1 are '—' where undefined "
-                  "(no motion beats) or without --truth.", "",
-                  "| model | " + " | ".join(metric_cols) + " |", "|---|" + "---|" * len(metric_cols)]
+        lines += [
+            "",
+            "Pooled metrics (mean ± std over seeds): f1_macro per speaker, diversity_within about each "
+            "speaker's own mean, fid in z-space; beat_consistency and timing_f1 are '—' where undefined "
+            "(no motion beats) or without --truth.",
+            "",
+            "| model | " + " | ".join(metric_cols) + " |",
+            "|---|" + "---|" * len(metric_cols),
+        ]
         for name, s in style.items():
             lines.append(f"| {name} | " + " | ".join(fmt(s["pooled"].get(m)) for m in metric_cols) + " |")
     ex_cols = [m for m in EXPRESSIVE_COLUMNS if official and any(m in s["pooled"] for s in style.values())]
     if style and ex_cols:
-        lines += ["", "The official code's metrics, pooled (mean ± std over seeds; lower is better; one official "
-                  "call per test interval): spatialNorm (the official selection key) and spatial about the "
-                  "normalisation mean pose, energy and power on velocities and accelerations, W1 of the mean "
-                  "joint speed and acceleration.", "",
-                  "| model | " + " | ".join(ex_cols) + " |", "|---|" + "---|" * len(ex_cols)]
+        lines += [
+            "",
+            "The official code's metrics, pooled (mean ± std over seeds; lower is better; one official "
+            "call per test interval): spatialNorm (the official selection key) and spatial about the "
+            "normalisation mean pose, energy and power on velocities and accelerations, W1 of the mean "
+            "joint speed and acceleration.",
+            "",
+            "| model | " + " | ".join(ex_cols) + " |",
+            "|---|" + "---|" * len(ex_cols),
+        ]
         for name, s in style.items():
             lines.append(f"| {name} | " + " | ".join(fmt(s["pooled"].get(m)) for m in ex_cols) + " |")
     transfer = {n: s["transfer"] for n, s in summary.items() if s.get("transfer")}
     if transfer:
         tcols = [m for m in TRANSFER_COLUMNS if any(m in t for t in transfer.values())]
         pairs = "each speaker to the next, (s + 1) mod N," if official else "all ordered speaker pairs"
-        lines += ["", f"Style transfer, {pairs} pooled (chance transfer_acc: "
-                  f"{1 / max(len(speakers), 1):.2f}); _motion: the classifier of velocities, which a held pose "
-                  "cannot pass.", "", "| model | " + " | ".join(tcols) + " |", "|---|" + "---|" * len(tcols)]
+        lines += [
+            "",
+            f"Style transfer, {pairs} pooled (chance transfer_acc: "
+            f"{1 / max(len(speakers), 1):.2f}); _motion: the classifier of velocities, which a held pose "
+            "cannot pass.",
+            "",
+            "| model | " + " | ".join(tcols) + " |",
+            "|---|" + "---|" * len(tcols),
+        ]
         for name, t in transfer.items():
             lines.append(f"| {name} | " + " | ".join(fmt(t.get(m)) for m in tcols) + " |")
     refs = [r for r in ("mean_pose", "pooled_mean_pose") if (runs or {}).get(r)]
     if refs:
         assert runs is not None  # refs are entries of runs
-        lines += ["", "Pooled PCK of each model minus a reference's (paired bootstrap over training seeds and test "
-                  f"intervals, {BOOTSTRAP_N} resamples):"]
+        lines += [
+            "",
+            "Pooled PCK of each model minus a reference's (paired bootstrap over training seeds and test "
+            f"intervals, {BOOTSTRAP_N} resamples):",
+        ]
         for name in (n for n in models_of(runs) if runs[n]):
             for ref in refs:
                 lines.append(_line(name, ref, _bootstrap_dict(compare(runs[name], runs[ref]), ref)))
@@ -222,8 +270,12 @@ def seed_scores(run: dict, speaker: str | None = None) -> tuple[list[str], list[
     if any(s["id"] != ids for s in seeds):
         raise ValueError("the seeds of a run were scored on different test intervals")
     keep = [i for i, spk in enumerate(seeds[0]["speaker"]) if speaker is None or spk == speaker]
-    x = np.stack([np.stack([np.asarray(s["pck_sum"], np.float64)[keep], np.asarray(s["frames"], np.float64)[keep]],
-                           axis=1) for s in seeds])
+    x = np.stack(
+        [
+            np.stack([np.asarray(s["pck_sum"], np.float64)[keep], np.asarray(s["frames"], np.float64)[keep]], axis=1)
+            for s in seeds
+        ]
+    )
     return labels, [ids[i] for i in keep], x
 
 
@@ -238,9 +290,15 @@ def _pooled(x: np.ndarray) -> float:
     return float(x[:, 0].sum() / x[:, 1].sum())
 
 
-def seed_interval_bootstrap(a: npt.ArrayLike, b: npt.ArrayLike, n: int = BOOTSTRAP_N, seed: int = 0, ci: float = 0.95,
-                            paired_seeds: bool = True,
-                            statistic: Callable[[np.ndarray], float] = _pooled) -> pm.Bootstrap:
+def seed_interval_bootstrap(
+    a: npt.ArrayLike,
+    b: npt.ArrayLike,
+    n: int = BOOTSTRAP_N,
+    seed: int = 0,
+    ci: float = 0.95,
+    paired_seeds: bool = True,
+    statistic: Callable[[np.ndarray], float] = _pooled,
+) -> pm.Bootstrap:
     """Paired bootstrap over training seeds and test intervals of ``statistic(A) - statistic(B)``.
 
     a, b: (S_a, n, ...) and (S_b, n, ...) per-seed, per-interval scores (default: rows [pck_sum, frames] and
@@ -257,8 +315,9 @@ def seed_interval_bootstrap(a: npt.ArrayLike, b: npt.ArrayLike, n: int = BOOTSTR
     """
     a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     if a.ndim < 2 or b.ndim < 2 or a.shape[1:] != b.shape[1:] or a.shape[1] == 0 or not len(a) or not len(b):
-        raise ValueError(f"per-seed scores must be (seeds, intervals, ...) with matching intervals: {a.shape} vs "
-                         f"{b.shape}")
+        raise ValueError(
+            f"per-seed scores must be (seeds, intervals, ...) with matching intervals: {a.shape} vs {b.shape}"
+        )
     if paired_seeds and len(a) != len(b):
         raise ValueError(f"paired_seeds: A has {len(a)} seeds and B {len(b)}")
     rng = np.random.default_rng(seed)
@@ -299,8 +358,9 @@ def _significantly_above(run_a: dict, run_b: dict | None, speaker: str | None) -
     return b.diff > 0 and b.p_value < ALPHA
 
 
-def _row_marks(runs: dict, models: list[str], speaker: str | None,
-               own_shuffled: dict | None = None) -> dict[str, tuple[bool, bool, bool]]:
+def _row_marks(
+    runs: dict, models: list[str], speaker: str | None, own_shuffled: dict | None = None
+) -> dict[str, tuple[bool, bool, bool]]:
     """Per model of one row: (significantly the best of the row, significantly better than the row's strongest
     trivial control, significantly better than its own shuffled-audio control, from ``own_shuffled``)."""
     present = [m for m in models if runs.get(m)]
@@ -312,8 +372,11 @@ def _row_marks(runs: dict, models: list[str], speaker: str | None,
     marks = {}
     for m in present:
         audio = _uses_audio((own_shuffled or {}).get(m), runs[m], speaker)
-        marks[m] = (m == best and best_sig, _significantly_above(runs[m], runs.get(trivial), speaker),
-                    audio is not None and audio[0] > 0 and audio[1] < ALPHA)
+        marks[m] = (
+            m == best and best_sig,
+            _significantly_above(runs[m], runs.get(trivial), speaker),
+            audio is not None and audio[0] > 0 and audio[1] < ALPHA,
+        )
     return marks
 
 
@@ -347,11 +410,14 @@ def table1(results: dict, entries: Iterable[Entry], models: list[str], reference
     mistimed output cannot pass and each model's shuffled-audio control. ``results[entry.key][model]`` is a
     run's results.json."""
     from .suites import PAPER_TABLE1
+
     lines, motion, audio = [], [], []
     any_oracle = any("oracle" in r["runs"] for got in results.values() for r in got.values())
     cols = list(models) + list(references) + (["oracle"] if any_oracle else [])
-    lines = ["| #spk | speaker | " + " | ".join(f"{m} PCK | {m} F1" for m in cols) + " |",
-             "|---|---|" + "---|---|" * len(cols)]
+    lines = [
+        "| #spk | speaker | " + " | ".join(f"{m} PCK | {m} F1" for m in cols) + " |",
+        "|---|---|" + "---|---|" * len(cols),
+    ]
     motion = ["| #spk | model | " + " | ".join(MOTION_COLUMNS) + " |", "|---|---|" + "---|" * len(MOTION_COLUMNS)]
     audio = ["| #spk | model | PCK | matched minus re-paired audio | p |", "|---|---|---|---|---|"]
     for entry in entries:
@@ -365,38 +431,49 @@ def table1(results: dict, entries: Iterable[Entry], models: list[str], reference
                 s = summaries.get(m)
                 d = (None if s is None else s.get("pooled") if speaker is None else s["per_speaker"].get(speaker)) or {}
                 pp = paper.get(m, (None, None))
-                cells += [_cell(d.get("pck"), *marks.get(m, (False, False, False))) + _paper(pp[0]),
-                          _cell(d.get("f1")) + _paper(pp[1])]
+                cells += [
+                    _cell(d.get("pck"), *marks.get(m, (False, False, False))) + _paper(pp[0]),
+                    _cell(d.get("f1")) + _paper(pp[1]),
+                ]
             lines.append(f"| {len(entry.speakers)} | {name} | " + " | ".join(cells) + " |")
         for m in cols:
             d = (summaries.get(m) or {}).get("pooled")
             if d:
-                motion.append(f"| {len(entry.speakers)} | {m} | " + " | ".join(fmt(d.get(k)) for k in MOTION_COLUMNS)
-                              + " |")
+                motion.append(
+                    f"| {len(entry.speakers)} | {m} | " + " | ".join(fmt(d.get(k)) for k in MOTION_COLUMNS) + " |"
+                )
         for m in models:
             t = _uses_audio(shuffled.get(m), runs.get(m), None) if runs.get(m) else None
             if t is not None:
-                audio.append(f"| {len(entry.speakers)} | {m} | {fmt(summaries[m]['pooled'].get('pck'))} | "
-                             f"{t[0]:+.3f} | {t[1]:.3f} |")
-    legend = ("PCK (alpha 0.1 and 0.2, mean) and mode F1 on the test split, mean ± std over seeds; the paper's "
-              "numbers in [brackets]. **bold**: best in the row and better than every other model at "
-              f"p < {ALPHA} (paired bootstrap over training seeds and test intervals); †: better than the row's "
-              f"strongest trivial control (the best of {', '.join(TRIVIAL)}) at p < {ALPHA}; ‡: better on its "
-              f"matched audio than on re-paired audio at p < {ALPHA} (permutation test). mean_pose: each speaker's mean training pose; "
-              "pooled_mean_pose: the mean training pose of all the set's speakers; random_window: a random training "
-              "window of the same speaker; oracle: the audio-determined pose of a generated corpus (pats bench "
-              "--truth).")
+                audio.append(
+                    f"| {len(entry.speakers)} | {m} | {fmt(summaries[m]['pooled'].get('pck'))} | "
+                    f"{t[0]:+.3f} | {t[1]:.3f} |"
+                )
+    legend = (
+        "PCK (alpha 0.1 and 0.2, mean) and mode F1 on the test split, mean ± std over seeds; the paper's "
+        "numbers in [brackets]. **bold**: best in the row and better than every other model at "
+        f"p < {ALPHA} (paired bootstrap over training seeds and test intervals); †: better than the row's "
+        f"strongest trivial control (the best of {', '.join(TRIVIAL)}) at p < {ALPHA}; ‡: better on its "
+        f"matched audio than on re-paired audio at p < {ALPHA} (permutation test). mean_pose: each speaker's mean training pose; "
+        "pooled_mean_pose: the mean training pose of all the set's speakers; random_window: a random training "
+        "window of the same speaker; oracle: the audio-determined pose of a generated corpus (pats bench "
+        "--truth)."
+    )
     text = "Table 1: style preservation\n\n" + "\n".join(lines) + "\n\n" + legend + "\n"
     if len(motion) > 2:
-        text += ("\nMetrics a static or mistimed output cannot pass, pooled (mean ± std over seeds): f1_macro, "
-                 "per-speaker macro mode F1; diversity_within, px about each speaker's own mean (0 for a held pose); "
-                 "fid, z-space; beat_consistency, velocity peaks against audio onsets (— without motion beats); "
-                 "timing_f1, velocity peaks against the true strokes (— without --truth)\n\n" + "\n".join(motion) + "\n")
+        text += (
+            "\nMetrics a static or mistimed output cannot pass, pooled (mean ± std over seeds): f1_macro, "
+            "per-speaker macro mode F1; diversity_within, px about each speaker's own mean (0 for a held pose); "
+            "fid, z-space; beat_consistency, velocity peaks against audio onsets (— without motion beats); "
+            "timing_f1, velocity peaks against the true strokes (— without --truth)\n\n" + "\n".join(motion) + "\n"
+        )
     if len(audio) > 2:
-        text += ("\nDoes the model use the audio? Pooled PCK on the matched audio minus its mean over random "
-                 "re-pairings of audio and test intervals (within each speaker), averaged over seeds; p: the "
-                 "permutation test (pats.bench.audio_null; the seed-and-interval bootstrap against one re-pairing "
-                 "for runs without it)\n\n" + "\n".join(audio) + "\n")
+        text += (
+            "\nDoes the model use the audio? Pooled PCK on the matched audio minus its mean over random "
+            "re-pairings of audio and test intervals (within each speaker), averaged over seeds; p: the "
+            "permutation test (pats.bench.audio_null; the seed-and-interval bootstrap against one re-pairing "
+            "for runs without it)\n\n" + "\n".join(audio) + "\n"
+        )
     return text
 
 
@@ -406,6 +483,7 @@ def table2(results: dict, entries: Sequence[Entry], models: list[str]) -> str:
     classifier assigns to the target style (chance is 1 / #speakers), and both again from the classifier that
     sees only velocities, which a held pose cannot pass."""
     from .suites import PAPER_TABLE2
+
     head = "| model | " + " | ".join(e.label for e in entries) + " |"
     sep = "|---|" + "---|" * len(entries)
     rows = [m for m in models] + list(TRANSFER_CONTROLS)
@@ -424,12 +502,16 @@ def table2(results: dict, entries: Sequence[Entry], models: list[str]) -> str:
     chance = "| chance | " + " | ".join(f"{1 / len(e.speakers):.2f}" for e in entries) + " |"
     blocks["transfer_acc"].append(chance)
     blocks["transfer_acc_motion"].append(chance)
-    return ("Table 2: style transfer, inception score (mean ± std over seeds; the paper's in [brackets]); "
-            "target_mean_pose and target_random_window are the controls\n\n" + "\n".join(blocks["is"])
-            + "\n\nFraction of style-transfer outputs classified as the target style\n\n"
-            + "\n".join(blocks["transfer_acc"])
-            + "\n\nFrom motion alone (a classifier of velocities: a held pose scores at chance): inception score\n\n"
-            + "\n".join(blocks["is_motion"]) + "\n\n... and the fraction classified as the target\n\n"
-            + "\n".join(blocks["transfer_acc_motion"])
-            + "\n\nThe classifiers are trained on each speaker set's own training windows, "
-            "so their inception scores are over that set (the paper's used all 25 PATS speakers).\n")
+    return (
+        "Table 2: style transfer, inception score (mean ± std over seeds; the paper's in [brackets]); "
+        "target_mean_pose and target_random_window are the controls\n\n"
+        + "\n".join(blocks["is"])
+        + "\n\nFraction of style-transfer outputs classified as the target style\n\n"
+        + "\n".join(blocks["transfer_acc"])
+        + "\n\nFrom motion alone (a classifier of velocities: a held pose scores at chance): inception score\n\n"
+        + "\n".join(blocks["is_motion"])
+        + "\n\n... and the fraction classified as the target\n\n"
+        + "\n".join(blocks["transfer_acc_motion"])
+        + "\n\nThe classifiers are trained on each speaker set's own training windows, "
+        "so their inception scores are over that set (the paper's used all 25 PATS speakers).\n"
+    )

@@ -3,6 +3,7 @@
 `read_transcript` also returns warnings (the words came from a TextGrid tier not named for words);
 `read_words` returns the words alone. Errors are `TranscriptError`, whose `code` is the rejection code.
 """
+
 from __future__ import annotations
 
 import csv
@@ -102,8 +103,11 @@ class Words:
         """Equal when words and times are all equal."""
         if not isinstance(other, Words):
             return NotImplemented
-        return (np.array_equal(self.word, other.word) and np.array_equal(self.start, other.start)
-                and np.array_equal(self.end, other.end))
+        return (
+            np.array_equal(self.word, other.word)
+            and np.array_equal(self.start, other.start)
+            and np.array_equal(self.end, other.end)
+        )
 
     def __hash__(self) -> int:
         """Hash of the contents, consistent with equality."""
@@ -147,7 +151,9 @@ def read_transcript(path: str | os.PathLike) -> Transcript:
     name = os.fsdecode(path)
     ext = os.path.splitext(name)[1].lower()
     parsers: dict[str, Callable[[str, str], _Parsed]] = {
-        ".textgrid": _parse_textgrid, ".json": _parse_gentle, ".csv": _parse_csv,
+        ".textgrid": _parse_textgrid,
+        ".json": _parse_gentle,
+        ".csv": _parse_csv,
     }
     if ext not in parsers:
         _fail(name, f"unsupported extension {ext or '(none)'!r}; expected .TextGrid, .json or .csv")
@@ -220,8 +226,7 @@ def _sniff(text: str) -> str:
     return "CSV"
 
 
-def _build(path: str, words: list[str], start: list[float], end: list[float],
-           where: list[str]) -> Words:
+def _build(path: str, words: list[str], start: list[float], end: list[float], where: list[str]) -> Words:
     """Drop non-words, check the times, sort by (start, end)."""
     keep = [i for i, w in enumerate(words) if w.strip().lower() not in NON_WORDS]
     labels = [words[i].strip() for i in keep]
@@ -241,7 +246,10 @@ def _build(path: str, words: list[str], start: list[float], end: list[float],
         if "\x00" in w:  # possible through a JSON escape; numpy would silently cut a trailing one
             _fail(path, f"{where[keep[k]]}: the word contains a NUL character")
         if bad := _SURROGATE.search(w):
-            _fail(path, f"{where[keep[k]]}: the word contains a lone surrogate U+{ord(bad.group()):04X} (not valid Unicode)")
+            _fail(
+                path,
+                f"{where[keep[k]]}: the word contains a lone surrogate U+{ord(bad.group()):04X} (not valid Unicode)",
+            )
     longest = max(map(len, labels), default=0)
     if 4 * longest * len(labels) > _MAX_WORD_ARRAY_BYTES:
         _fail(path, f"labels too long for a word list (the longest has {longest} characters)")
@@ -376,16 +384,26 @@ def _parse_textgrid(path: str, text: str) -> _Parsed:
     if not r.rest_is_empty():
         r.fail(f"unexpected content after the last of the {n_tiers} tiers")
     if chosen is None:
-        _fail(path, "no tier of intervals (the TextGrid has only point tiers)" if n_tiers else
-              "no tier of intervals (the TextGrid has no tiers)")
+        _fail(
+            path,
+            "no tier of intervals (the TextGrid has only point tiers)"
+            if n_tiers
+            else "no tier of intervals (the TextGrid has no tiers)",
+        )
     name, labels, starts, ends = chosen
     _check_word_level(path, name, labels, starts, ends)
     warnings = []
     if not named:
         tiers = ", ".join(repr(t[:40]) for t in interval_tiers[:10]) + (", ..." if len(interval_tiers) > 10 else "")
-        warnings.append(TranscriptWarning(WORDS_TIER_GUESSED, (
-            f"{path}: no tier is named 'words' or 'word', so the words are taken from the first interval tier, "
-            f"{name!r} (the interval tiers: {tiers})")))
+        warnings.append(
+            TranscriptWarning(
+                WORDS_TIER_GUESSED,
+                (
+                    f"{path}: no tier is named 'words' or 'word', so the words are taken from the first interval tier, "
+                    f"{name!r} (the interval tiers: {tiers})"
+                ),
+            )
+        )
     return labels, starts, ends, [f"interval {i + 1} of tier {name!r}" for i in range(len(labels))], warnings
 
 
@@ -397,10 +415,14 @@ def _check_word_level(path: str, tier: str, labels: list[str], starts: list[floa
     if 2 * len(multi) > len(spoken):
         i = max(multi, key=lambda k: len(labels[k].split()))
         label = " ".join(labels[i].split())
-        _fail(path, f"no word timings in tier {tier!r}: it holds utterances, not words ({len(multi)} of its "
-              f"{len(spoken)} labelled intervals hold several words, e.g. interval {i + 1}, "
-              f"{len(labels[i].split())} words over {starts[i]:g}-{ends[i]:g} s: "
-              f"{label[:60] + ('...' if len(label) > 60 else '')!r})", NO_WORD_TIMINGS)
+        _fail(
+            path,
+            f"no word timings in tier {tier!r}: it holds utterances, not words ({len(multi)} of its "
+            f"{len(spoken)} labelled intervals hold several words, e.g. interval {i + 1}, "
+            f"{len(labels[i].split())} words over {starts[i]:g}-{ends[i]:g} s: "
+            f"{label[:60] + ('...' if len(label) > 60 else '')!r})",
+            NO_WORD_TIMINGS,
+        )
 
 
 def _parse_gentle(path: str, text: str) -> _Parsed:

@@ -29,6 +29,7 @@ the neck, joint 0, absolute; every other joint relative to the neck), i.e. `pose
   added to the target shoulder), so a transferred arm stays attached to its shoulder even for a speaker
   turned away from the camera. Confidences follow the joints they came from.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -69,7 +70,7 @@ def mirror(pose: np.ndarray, positions: bool = True) -> np.ndarray:
 
 
 def active_side(pose: np.ndarray) -> str:
-    """"R" or "L": the arm whose wrist moves more relative to its shoulder over (T, 104) positions."""
+    """ "R" or "L": the arm whose wrist moves more relative to its shoulder over (T, 104) positions."""
     speed = {}
     for side in "RL":
         w, s = _WRIST[side], _SHOULDER[side]
@@ -107,8 +108,13 @@ def _moved(pose: np.ndarray, source: str, target: str) -> tuple[np.ndarray, np.n
     return (dx, dy) if source == target else (-dx, dy)
 
 
-def arm_variant(pose: np.ndarray, transform: str, plan: tuple[str, str],
-                rest: tuple[np.ndarray, np.ndarray] | None = None, positions: bool = True) -> np.ndarray:
+def arm_variant(
+    pose: np.ndarray,
+    transform: str,
+    plan: tuple[str, str],
+    rest: tuple[np.ndarray, np.ndarray] | None = None,
+    positions: bool = True,
+) -> np.ndarray:
     """Rows of one interval under `rightarm`, `leftarm` or `botharm` (see the module doc); a new array.
 
     `plan` is `arm_plan(...)` of the whole interval; `rest` is `rest_offsets(...)` of the whole interval's

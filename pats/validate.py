@@ -1,4 +1,5 @@
 """`pats validate`: every shard against the schema and its checksums, every manifest row against its arrays."""
+
 from __future__ import annotations
 
 import json
@@ -96,6 +97,7 @@ def _read_manifest(root: Path, add: _Add) -> pd.DataFrame | None:
 
 # ------------------------------------------------------------------------------------------------- shards
 
+
 def _check_shard(path: Path, rel: str, add: _Add) -> list[dict] | None:
     """Problems of one shard file; its records when its index is readable, else None."""
     try:
@@ -108,8 +110,11 @@ def _check_shard(path: Path, rel: str, add: _Add) -> list[dict] | None:
 
 def _check_open_shard(h5: h5py.File, rel: str, add: _Add) -> list[dict] | None:
     if h5.attrs.get("schema_version") != shards.SCHEMA_VERSION:
-        add(Problem(rel, "attrs", f"schema_version {h5.attrs.get('schema_version')!r}, "
-                                  f"expected {shards.SCHEMA_VERSION}"))
+        add(
+            Problem(
+                rel, "attrs", f"schema_version {h5.attrs.get('schema_version')!r}, expected {shards.SCHEMA_VERSION}"
+            )
+        )
     for name in ("plan_digest", "pats_version", "params"):
         if name not in h5.attrs:
             add(Problem(rel, "attrs", f"attribute {name} missing"))
@@ -170,8 +175,13 @@ def _check_spans(h5: h5py.File, records: list[dict], rel: str, add: _Add) -> Non
         for record in records:
             offset, length = record.get(f"{group}_offset"), record.get(f"{group}_length")
             if offset != end or not isinstance(length, int) or length < 0:
-                add(Problem(rel, f"{shards._INDEX} {record.get('interval_id')!r}",
-                            f"{group} rows at {offset}+{length}, expected to start at {end}"))
+                add(
+                    Problem(
+                        rel,
+                        f"{shards._INDEX} {record.get('interval_id')!r}",
+                        f"{group} rows at {offset}+{length}, expected to start at {end}",
+                    )
+                )
                 break
             end += length
         else:
@@ -191,14 +201,19 @@ def _check_checksums(h5: h5py.File, record: dict, rel: str, add: _Add) -> None:
         window = slice(offset, offset + length)
         rows = ds.asstr()[window] if h5py.check_string_dtype(ds.dtype) else ds[window]
         if shards.checksum(rows) != sums[key]:
-            add(Problem(rel, f"{key} {record.get('interval_id')!r}",
-                        f"checksum mismatch (stored {sums[key]}, data {shards.checksum(rows)}): the bytes changed"))
+            add(
+                Problem(
+                    rel,
+                    f"{key} {record.get('interval_id')!r}",
+                    f"checksum mismatch (stored {sums[key]}, data {shards.checksum(rows)}): the bytes changed",
+                )
+            )
 
 
 # ----------------------------------------------------------------------------------------------- manifest
 
-def _check_manifest(manifest: pd.DataFrame, files: list[str], indexes: dict[str, list[dict]],
-                    add: _Add) -> None:
+
+def _check_manifest(manifest: pd.DataFrame, files: list[str], indexes: dict[str, list[dict]], add: _Add) -> None:
     where = shards.MANIFEST
     if not manifest["row"].is_unique:
         add(Problem(where, "row", "duplicate row numbers"))
@@ -209,8 +224,14 @@ def _check_manifest(manifest: pd.DataFrame, files: list[str], indexes: dict[str,
     named = manifest.loc[manifest["shard"] != "", "shard"]
     for name in sorted(set(named) - set(files)):
         rows = manifest.loc[manifest["shard"] == name, "row"].tolist()
-        add(Problem(f"{shards.SHARDS_DIR}/{name}", "", f"missing, named by {len(rows)} manifest row(s) "
-                                                       f"(rows {', '.join(map(str, rows[:5]))}{' ...' if len(rows) > 5 else ''})"))
+        add(
+            Problem(
+                f"{shards.SHARDS_DIR}/{name}",
+                "",
+                f"missing, named by {len(rows)} manifest row(s) "
+                f"(rows {', '.join(map(str, rows[:5]))}{' ...' if len(rows) > 5 else ''})",
+            )
+        )
     for name in sorted(set(files) - set(named)):
         add(Problem(f"{shards.SHARDS_DIR}/{name}", "", "not named by any manifest row"))
     for row in manifest.to_dict("records"):

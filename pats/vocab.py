@@ -1,4 +1,5 @@
 """The word vocabulary of a corpus: normalised word forms and their `text/tokens` ids."""
+
 from __future__ import annotations
 
 import hashlib

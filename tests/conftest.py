@@ -1,4 +1,5 @@
 """Shared fixtures: the real files in ../shared/data, skipped with a reason where that folder is absent."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -44,22 +45,26 @@ def faulty_raw(tmp_path_factory):
     frame = raw / "keypoints/v2/v2_000000000030_keypoints.json"
     frame.write_bytes(frame.read_bytes()[:40])
     (raw / "transcripts" / "late.csv").write_text("Word,Start,End\nhi,0.1,0.5\nlate,3.0,9.5\n")
-    rc.table(raw, [
-        ("good", "alice", "train", "0.0", "4.0", "v1"),
-        ("good2", "alice", "dev", "4.0", "7.9", "v1"),
-        ("v2a", "bob", "test", "0.5", "4.5", "v2"),  # holds the truncated frame 30
-        ("good", "alice", "train", "0.0", "4.0", "v1"),  # duplicate id
-        ("../evil", "alice", "train", "0.0", "1.0", "v1"),
-        ("slash", "a/b", "train", "0.0", "1.0", "v1"),
-        ("short", "alice", "train", "1.0", "1.05", "v1"),
-        ("nobody", "carol", "train", "0.0", "3.0", "empty"),
-        ("mute", "carol", "train", "0.0", "3.0", "mute"),
-        ("broken", "carol", "train", "0.0", "3.0", "broken"),
-        ("late", "carol", "train", "4.5", "7.5", "v1"),  # per-interval transcript past its 3 s
-        ("novideo", "carol", "train", "0.0", "2.0", "absent"),
-        ("badtime", "carol", "train", "soon", "2.0", "v1"),
-        ("nofps", "carol", "train", "0.0", "2.0", "v3"),
-    ], {"v1": 30, "v2": 25, "empty": 30, "mute": 30, "broken": 30, "absent": 30})
+    rc.table(
+        raw,
+        [
+            ("good", "alice", "train", "0.0", "4.0", "v1"),
+            ("good2", "alice", "dev", "4.0", "7.9", "v1"),
+            ("v2a", "bob", "test", "0.5", "4.5", "v2"),  # holds the truncated frame 30
+            ("good", "alice", "train", "0.0", "4.0", "v1"),  # duplicate id
+            ("../evil", "alice", "train", "0.0", "1.0", "v1"),
+            ("slash", "a/b", "train", "0.0", "1.0", "v1"),
+            ("short", "alice", "train", "1.0", "1.05", "v1"),
+            ("nobody", "carol", "train", "0.0", "3.0", "empty"),
+            ("mute", "carol", "train", "0.0", "3.0", "mute"),
+            ("broken", "carol", "train", "0.0", "3.0", "broken"),
+            ("late", "carol", "train", "4.5", "7.5", "v1"),  # per-interval transcript past its 3 s
+            ("novideo", "carol", "train", "0.0", "2.0", "absent"),
+            ("badtime", "carol", "train", "soon", "2.0", "v1"),
+            ("nofps", "carol", "train", "0.0", "2.0", "v3"),
+        ],
+        {"v1": 30, "v2": 25, "empty": 30, "mute": 30, "broken": 30, "absent": 30},
+    )
     (raw / "keypoints" / "v3").mkdir()
     return raw
 

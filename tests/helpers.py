@@ -1,4 +1,5 @@
 """Plain helpers the tests share (the shared fixtures are in conftest.py)."""
+
 from __future__ import annotations
 
 from pathlib import Path

@@ -1,4 +1,5 @@
 """A small hand-made raw corpus for ingest tests: one moving person, noise-burst audio, CSV words."""
+
 from __future__ import annotations
 
 import json
@@ -27,13 +28,26 @@ def person(t: float, x0: float = 640.0) -> list[float]:
 
 def frame_json(people: list[list[float]]) -> bytes:
     """An OpenPose 1.3 frame file with these people (bodies only, hands empty)."""
-    return json.dumps({"version": 1.3, "people": [
-        {"person_id": [-1], "pose_keypoints_2d": p, "face_keypoints_2d": [], "hand_left_keypoints_2d": [],
-         "hand_right_keypoints_2d": []} for p in people]}).encode()
+    return json.dumps(
+        {
+            "version": 1.3,
+            "people": [
+                {
+                    "person_id": [-1],
+                    "pose_keypoints_2d": p,
+                    "face_keypoints_2d": [],
+                    "hand_left_keypoints_2d": [],
+                    "hand_right_keypoints_2d": [],
+                }
+                for p in people
+            ],
+        }
+    ).encode()
 
 
-def video(raw: Path, name: str, seconds: float, fps: float = 30.0, sr: int = 16000, nobody: bool = False,
-          words: bool = True) -> None:
+def video(
+    raw: Path, name: str, seconds: float, fps: float = 30.0, sr: int = 16000, nobody: bool = False, words: bool = True
+) -> None:
     """Frames, audio and a CSV transcript for one video."""
     folder = raw / "keypoints" / name
     folder.mkdir(parents=True)

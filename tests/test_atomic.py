@@ -25,6 +25,7 @@ def test_writers_in_several_processes_get_names_of_their_own(tmp_path):
 
 def test_a_checkpoint_is_written_atomically(tmp_path):
     from pats.models import build, checkpoint
+
     model = build("s2g", preset="cpu", n_speakers=1, seed=0)
     pt, js = checkpoint.save(model, tmp_path / "best")
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([pt.name, js.name])

@@ -1,4 +1,5 @@
 """Tests for pats.audio: segment decoding, the two log-mel features and the silence flags."""
+
 from __future__ import annotations
 
 import contextlib
@@ -29,6 +30,7 @@ def _need(root: Path, rel: str) -> Path:
 
 # ---------------------------------------------------------------- float64 librosa references
 
+
 def ref_mel_400(y: np.ndarray, sr: int) -> np.ndarray:
     """log_mel_400 before the log, straight from librosa in float64: (frames, 64)."""
     y = np.asarray(y, np.float64)
@@ -36,15 +38,15 @@ def ref_mel_400(y: np.ndarray, sr: int) -> np.ndarray:
     y16 = y if sr == 16000 else librosa.resample(y, orig_sr=sr, target_sr=16000, res_type="soxr_hq")
     y16 = librosa.util.fix_length(y16, size=n16)
     S = np.abs(librosa.stft(y16, n_fft=512, hop_length=160, win_length=400, center=False))
-    M = librosa.filters.mel(sr=16000, n_fft=512, n_mels=64, fmin=125, fmax=7500, htk=False, norm=None,
-                            dtype=np.float64)
+    M = librosa.filters.mel(sr=16000, n_fft=512, n_mels=64, fmin=125, fmax=7500, htk=False, norm=None, dtype=np.float64)
     return (M @ S).T
 
 
 def ref_mel_512(y: np.ndarray, sr: int) -> np.ndarray:
     """log_mel_512 before the log, straight from librosa in float64 with PATS's reflect padding."""
-    S = librosa.feature.melspectrogram(y=np.asarray(y, np.float64), sr=sr, n_fft=2048, hop_length=512,
-                                       pad_mode="reflect", dtype=np.float64)
+    S = librosa.feature.melspectrogram(
+        y=np.asarray(y, np.float64), sr=sr, n_fft=2048, hop_length=512, pad_mode="reflect", dtype=np.float64
+    )
     return S.T
 
 
@@ -77,12 +79,12 @@ def test_frame_counts_match_arrays(sr):
 
 
 def test_frame_count_known_values():
-    assert A.n_frames_400(1.0) == 97                 # 1 + (16000 - 512) // 160
+    assert A.n_frames_400(1.0) == 97  # 1 + (16000 - 512) // 160
     assert A.n_frames_400(512 / 16000) == 1
     assert A.n_frames_400(511 / 16000) == 0
     assert A.n_frames_400((512 + 160) / 16000) == 2
     assert A.n_frames_400(10.0) == 997
-    assert A.n_frames_512(1.0, 44100) == 87          # 1 + 44100 // 512
+    assert A.n_frames_512(1.0, 44100) == 87  # 1 + 44100 // 512
     assert A.n_frames_512(0.0, 44100) == 1
     assert A.n_frames_512(1.0, 48000) == 94
     assert A.n_frames_512(511 / 22050, 22050) == 1
@@ -111,6 +113,7 @@ def test_frame_times_locate_a_click(sr):
 
 # ---------------------------------------------------------------- known answers
 
+
 @pytest.mark.parametrize("f", [300.0, 1000.0, 3150.0, 6000.0])
 def test_pure_tone_peaks_in_its_mel_band(f):
     sr = 44100
@@ -137,8 +140,9 @@ def test_digital_silence_gives_the_floors(sr):
 def test_empty_and_tiny_inputs():
     assert A.log_mel_400(np.zeros(0, np.float32), 44100).shape == (0, 64)
     assert A.log_mel_400(np.ones(100, np.float32), 44100).shape == (0, 64)
-    np.testing.assert_array_equal(A.log_mel_512(np.zeros(0, np.float32), 44100),
-                                  np.full((1, 128), np.log(1e-10), np.float32))
+    np.testing.assert_array_equal(
+        A.log_mel_512(np.zeros(0, np.float32), 44100), np.full((1, 128), np.log(1e-10), np.float32)
+    )
 
 
 def test_bad_inputs_raise():
@@ -155,6 +159,7 @@ def test_bad_inputs_raise():
 
 # ---------------------------------------------------------------- agreement with librosa
 
+
 @pytest.mark.parametrize("sr", [44100, 48000])
 def test_agrees_with_librosa_on_noise(sr):
     y = noise(6.0, sr, seed=sr)
@@ -168,8 +173,7 @@ def test_agrees_with_librosa_on_band_limited_audio():
     assert log_error(A.log_mel_400(y, 8000), ref_mel_400(y, 8000)) < 1e-3
     # Full band, band-limited, full band again: 12 s each, so the float64 switch goes both ways.
     narrow = soxr.resample(noise(12.0, 8000, seed=9).astype(np.float64), 8000, 16000, "HQ")
-    mixed = np.concatenate([noise(12.0, 16000, seed=1), narrow.astype(np.float32),
-                            noise(12.0, 16000, seed=2)])
+    mixed = np.concatenate([noise(12.0, 16000, seed=1), narrow.astype(np.float32), noise(12.0, 16000, seed=2)])
     assert log_error(A.log_mel_400(mixed, 16000), ref_mel_400(mixed, 16000)) < 1e-3
     y44 = soxr.resample(y.astype(np.float64), 8000, 44100, "HQ").astype(np.float32)
     assert log_error(A.log_mel_400(y44, 44100), ref_mel_400(y44, 44100)) < 1e-3
@@ -240,6 +244,7 @@ def test_feature_params_are_json_and_complete():
 
 # ---------------------------------------------------------------- read_segment
 
+
 @pytest.fixture(scope="module")
 def test_signal() -> tuple[np.ndarray, int]:
     """3 s of 22.05 kHz stereo: different tones left and right plus noise, so offsets show."""
@@ -261,7 +266,7 @@ def test_read_segment_equals_slice_of_full_decode(tmp_path, test_signal, fmt):
         y, r = A.read_segment(p, start, dur)
         assert r == sr and y.dtype == np.float32 and len(y) == round(dur * sr)
         s0 = round(start * sr)
-        np.testing.assert_array_equal(y, full[s0:s0 + len(y)])
+        np.testing.assert_array_equal(y, full[s0 : s0 + len(y)])
     y, _ = A.read_segment(p, 1.0)
     np.testing.assert_array_equal(y, full[sr:])
 
@@ -278,7 +283,7 @@ def test_read_segment_mp3_matches_full_decode(tmp_path):
         seg, r = A.read_segment(p, start, 1.0)
         s0 = round(start * sr)
         assert r == sr and len(seg) == sr
-        np.testing.assert_allclose(seg, full[s0:s0 + sr], atol=1e-4)
+        np.testing.assert_allclose(seg, full[s0 : s0 + sr], atol=1e-4)
 
 
 def test_read_segment_averages_stereo(tmp_path, test_signal):
@@ -287,7 +292,7 @@ def test_read_segment_averages_stereo(tmp_path, test_signal):
     sf.write(p, data, sr, subtype="FLOAT")
     y, _ = A.read_segment(p, 0.5, 1.0)
     s0 = round(0.5 * sr)
-    np.testing.assert_allclose(y, data[s0:s0 + sr].mean(axis=1), rtol=0, atol=1e-7)
+    np.testing.assert_allclose(y, data[s0 : s0 + sr].mean(axis=1), rtol=0, atol=1e-7)
     assert y.ndim == 1
 
 
@@ -297,7 +302,7 @@ def test_read_segment_pads_within_tolerance(tmp_path, test_signal):
     sf.write(p, data[:, 0], sr)
     y, _ = A.read_segment(p, 2.5, 0.58)  # the file ends 0.08 s early
     assert len(y) == round(0.58 * sr)
-    assert np.all(y[round(0.5 * sr):] == 0) and np.any(y[:round(0.5 * sr)] != 0)
+    assert np.all(y[round(0.5 * sr) :] == 0) and np.any(y[: round(0.5 * sr)] != 0)
     with pytest.raises(A.AudioError, match=r"ends at 3\.000 s.*3\.300 s"):
         A.read_segment(p, 2.5, 0.8)
     y, _ = A.read_segment(p, 2.5, 0.8, tolerance=0.5)
@@ -334,6 +339,7 @@ def test_read_segment_errors_name_the_file(tmp_path, test_signal):
 
 
 # ---------------------------------------------------------------- silence
+
 
 def _bursty(sr: int, spans: list[tuple[float, float]], total: float, quiet: float) -> np.ndarray:
     """Speech-like noise (low-passed, 4 Hz syllable envelope, -27 to -19 dBFS) in `spans`, else `quiet`."""
@@ -397,7 +403,7 @@ def test_silence_at_most_half_voiced_is_silence():
     tone = (0.3 * np.sin(2 * np.pi * 1000 * np.arange(len(y)) / sr)).astype(np.float32)
     starts = [round(t * sr / 15) for t in range(5)]
     for t, voiced in [(1, 3), (3, 4), (4, 6)]:
-        y[starts[t]:starts[t] + 160 * voiced] = tone[starts[t]:starts[t] + 160 * voiced]
+        y[starts[t] : starts[t] + 160 * voiced] = tone[starts[t] : starts[t] + 160 * voiced]
     assert A.silence(y, sr, 5).tolist() == [1, 1, 1, 0, 0]
 
 
@@ -409,7 +415,7 @@ def test_silence_on_real_speech(shared_data):
     y, sr = A.read_segment(_need(shared_data, MFA_WAV))
     n = int(len(y) / sr * 15)
     gap = np.zeros(sr, np.float32)  # a second of digital silence inserted at 10 s
-    y2 = np.concatenate([y[:10 * sr], gap, y[10 * sr:]])
+    y2 = np.concatenate([y[: 10 * sr], gap, y[10 * sr :]])
     flags = A.silence(y2, sr, n + 15)
     assert flags[151:165].tolist() == [1] * 14
     assert flags.mean() < 0.2

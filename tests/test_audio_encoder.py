@@ -1,5 +1,6 @@
 """The audio encoder's layer 8 (``audio_layer8``): the official "wide" geometry against a reference built from
 torch primitives, "wide" against "narrow" in eval and in training, the setting in ``build`` and checkpoints."""
+
 import json
 
 import pytest
@@ -19,9 +20,16 @@ def official_reference(widths=WIDTHS, out_channels=OUT):
     """The official arrangement: 8 x (Conv2d, BatchNorm2d, LeakyReLU(0.2)), padding int((k - s) / 2) per axis,
     so layer 8's (3, 8) kernel gets padding (1, 3)."""
     a, b, c = widths
-    specs = [(1, a, (3, 3), 1, (1, 1)), (a, a, (4, 4), 2, (1, 1)), (a, b, (3, 3), 1, (1, 1)), (b, b, (4, 4), 2, (1, 1)),
-             (b, c, (3, 3), 1, (1, 1)), (c, c, (4, 4), 2, (1, 1)), (c, c, (3, 3), 1, (1, 1)),
-             (c, out_channels, (3, 8), 1, (1, 3))]
+    specs = [
+        (1, a, (3, 3), 1, (1, 1)),
+        (a, a, (4, 4), 2, (1, 1)),
+        (a, b, (3, 3), 1, (1, 1)),
+        (b, b, (4, 4), 2, (1, 1)),
+        (b, c, (3, 3), 1, (1, 1)),
+        (c, c, (4, 4), 2, (1, 1)),
+        (c, c, (3, 3), 1, (1, 1)),
+        (c, out_channels, (3, 8), 1, (1, 3)),
+    ]
     layers = []
     for cin, cout, k, s, pad in specs:
         layers += [nn.Conv2d(cin, cout, k, s, pad), nn.BatchNorm2d(cout), nn.LeakyReLU(0.2)]
@@ -107,9 +115,12 @@ def test_unknown_geometry_is_refused():
 
 @pytest.mark.parametrize("name", ["mixstage", "stage", "cmixgan", "s2g"])
 def test_build_selects_the_geometry(name):
-    for kw, geometry, pad in [({"official": True}, "wide", (1, 3)), ({}, "wide", (1, 3)),
-                              ({"audio_layer8": "narrow"}, "narrow", (1, 0)),
-                              ({"official": True, "audio_layer8": "narrow"}, "narrow", (1, 0))]:
+    for kw, geometry, pad in [
+        ({"official": True}, "wide", (1, 3)),
+        ({}, "wide", (1, 3)),
+        ({"audio_layer8": "narrow"}, "narrow", (1, 0)),
+        ({"official": True, "audio_layer8": "narrow"}, "narrow", (1, 0)),
+    ]:
         m = pm.build(name, n_speakers=1 if name == "cmixgan" else 3, **TINY, **kw)
         assert m.config.audio_layer8 == geometry
         assert m.audio_enc.net[7].conv.padding == pad

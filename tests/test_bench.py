@@ -1,4 +1,5 @@
 """The benchmark harness core (pats.bench): result files, provenance, controls, determinism, resume, s2g."""
+
 from __future__ import annotations
 
 import csv
@@ -14,8 +15,16 @@ from helpers import BENCH_SPEAKERS as SPEAKERS
 from helpers import same_weights
 from pats.bench import METRICS, STYLE_METRICS, TIMING_METRICS, TRANSFER_CONTROLS, TRIVIAL, run_bench
 
-TINY = dict(speakers=SPEAKERS, preset="cpu", batch_size=8, eval_every=5, classifier_steps=20,
-            model_settings={"scale": 0.0625}, classifier_settings={"scale": 0.0625}, permutations=9)
+TINY = dict(
+    speakers=SPEAKERS,
+    preset="cpu",
+    batch_size=8,
+    eval_every=5,
+    classifier_steps=20,
+    model_settings={"scale": 0.0625},
+    classifier_settings={"scale": 0.0625},
+    permutations=9,
+)
 
 
 @pytest.fixture(scope="module")
@@ -35,6 +44,7 @@ def ref20(bench_corpus, truth, tmp_path_factory):
 @pytest.fixture(scope="module")
 def data(bench_corpus):
     from pats.bench import _Data
+
     return _Data(bench_corpus, SPEAKERS, TINY["batch_size"])
 
 
@@ -45,7 +55,7 @@ def _metrics(res):
         for s in r.values():
             sel = s.get("selection")
             if sel is not None:
-                for d in (sel.values() if "best_step" not in sel else [sel]):
+                for d in sel.values() if "best_step" not in sel else [sel]:
                     d.pop("train_seconds_this_call", None)
                     d.pop("checkpoint", None)
     return runs, res["summary"]
@@ -77,7 +87,12 @@ def test_result_files_and_keys(ref20):
     # a held pose: no spread about its speaker's mean, no strokes, no beats (beat consistency undefined)
     held = on_disk["runs"]["mean_pose"]["seed0"]["pooled"]
     assert held["diversity_within"] == 0 and held["timing_f1"] == 0 and held["beat_consistency"] is None
-    assert set(on_disk["headline"]["mixstage"]) == {"strongest_trivial", "shuffled_audio", "oracle", "audio_permutation"}
+    assert set(on_disk["headline"]["mixstage"]) == {
+        "strongest_trivial",
+        "shuffled_audio",
+        "oracle",
+        "audio_permutation",
+    }
     assert on_disk["headline"]["mixstage"]["strongest_trivial"]["against"] in TRIVIAL
     ms = on_disk["runs"]["mixstage"]["seed0"]
     assert set(ms["transfer"]["pairs"]) == {"corden->lec_cosmic", "lec_cosmic->corden"}
@@ -182,10 +197,13 @@ def test_render_run_writes_videos_and_plots(ref20, bench_corpus, tmp_path):
     import cv2
 
     from pats.bench import render_run
+
     out, _ = ref20
     written = render_run(out, tmp_path / "render", corpus=bench_corpus, windows=2)
     names = sorted(p.name for p in written)
-    assert [n for n in names if n.endswith(".mp4")] and {"transfer_grid.png", "tsne.png", "dev_curves.png"} <= set(names)
+    assert [n for n in names if n.endswith(".mp4")] and {"transfer_grid.png", "tsne.png", "dev_curves.png"} <= set(
+        names
+    )
     video = next(p for p in written if p.suffix == ".mp4")
     cap = cv2.VideoCapture(str(video))
     ok, frame = cap.read()
@@ -211,10 +229,19 @@ def test_render_run_writes_videos_and_plots(ref20, bench_corpus, tmp_path):
 
 def test_suite_runs_the_sets_the_corpus_has_shares_the_classifier_and_writes_the_paper_layout(bench_corpus, tmp_path):
     from pats.bench import run_suite
+
     events = []
     tiny = {k: v for k, v in TINY.items() if k != "speakers"}
-    res = run_suite(bench_corpus, "table2", models=["stage"], out=tmp_path, steps=4, seeds=(0,), progress=events.append,
-                    **{**tiny, "eval_every": 2})
+    res = run_suite(
+        bench_corpus,
+        "table2",
+        models=["stage"],
+        out=tmp_path,
+        steps=4,
+        seeds=(0,),
+        progress=events.append,
+        **{**tiny, "eval_every": 2},
+    )
     # a 2-speaker corpus runs the 2-speaker set and the derived primary-arm pair; everything else is named
     assert [e["key"] for e in res["entries"]] == ["spk2", "primary_arm"]
     skipped = [e["message"] for e in events if e["event"] == "skipped"]
@@ -238,6 +265,7 @@ def test_suite_runs_the_sets_the_corpus_has_shares_the_classifier_and_writes_the
 def test_grid_progress_counts_finished_runs_whole_and_times_only_the_steps_trained_now():
     from pats.bench import GridProgress, suite_steps
     from pats.suites import Entry
+
     entries = [Entry("2", "spk2", ("a", "b")), Entry("2b", "pair", ("c", "d"))]
     plan = suite_steps(entries, ["s2g", "mixstage"], seeds=(0, 1), steps=10, classifier_steps=5)
     # s2g trains one model a speaker and seed; the set's classifiers count in its first multi-speaker run
@@ -246,8 +274,15 @@ def test_grid_progress_counts_finished_runs_whole_and_times_only_the_steps_train
     grid = GridProgress(got.append, "table1", plan, clock=lambda: now[0])
     grid.begin()
     grid.end("spk2", "s2g")  # found finished (resumed): counts whole, no rate yet
-    assert got[-1] == {"event": "grid", "suite": "table1", "runs_done": 1, "runs": 4, "done": 40, "total": 140,
-                       "eta_s": None}
+    assert got[-1] == {
+        "event": "grid",
+        "suite": "table1",
+        "runs_done": 1,
+        "runs": 4,
+        "done": 40,
+        "total": 140,
+        "eta_s": None,
+    }
     grid.begin()
     for t, step in enumerate([1, 2, 3, 4], start=1):  # 4 steps of seed 0, one a second
         now[0] = float(t)
@@ -263,6 +298,7 @@ def test_grid_progress_counts_finished_runs_whole_and_times_only_the_steps_train
 
 def test_pooled_transfer_mixes_the_targets_in_every_is_split():
     from pats.bench import pooled_transfer
+
     sure = np.eye(2)
     # 40 outputs of pair a->b all classified b, then 40 of b->a all classified a: a perfect transfer
     res = pooled_transfer([(np.repeat(sure[[1]], 40, 0), 1), (np.repeat(sure[[0]], 40, 0), 0)])
@@ -274,8 +310,10 @@ def test_pooled_transfer_mixes_the_targets_in_every_is_split():
 
 # ------------------------------------------------------------------------------------------ controls
 
+
 def test_derangement_moves_every_key_and_stays_within_groups_that_allow_it():
     from pats.bench import derangement
+
     keys = [f"i{k}" for k in range(9)]
     groups = {k: ("a" if n < 4 else "b" if n < 7 else "c" if n == 7 else "d") for n, k in enumerate(keys)}
     for seed in range(20):
@@ -296,6 +334,7 @@ def test_derangement_moves_every_key_and_stays_within_groups_that_allow_it():
 def test_shuffled_audio_takes_another_intervals_audio_and_changes_the_output(ref20, data):
     from pats.bench import AUDIO, POSE, _generate, shuffled_audio_donors
     from pats.models import checkpoint
+
     out, res = ref20
     donor, donors = shuffled_audio_donors(data, 0)
     table = data.splits["test"].window_table()
@@ -310,13 +349,15 @@ def test_shuffled_audio_takes_another_intervals_audio_and_changes_the_output(ref
     shuffled = _generate(model, test[AUDIO][torch.from_numpy(donor)], test["style"])
     assert matched.shape == shuffled.shape == test[POSE].shape and not np.allclose(matched, shuffled)
     # scored like the model: the same intervals, so the paired bootstrap pairs them
-    assert (res["runs"]["shuffled_audio"]["seed0"]["intervals"]["id"]
-            == res["runs"]["mixstage"]["seed0"]["intervals"]["id"])
+    assert (
+        res["runs"]["shuffled_audio"]["seed0"]["intervals"]["id"] == res["runs"]["mixstage"]["seed0"]["intervals"]["id"]
+    )
 
 
 def test_oracle_windows_are_cut_and_normalised_like_the_dataset(bench_corpus, data):
     from pats.bench import POSE, windows_from_intervals
     from pats.corpus import Corpus
+
     c = Corpus(bench_corpus)
     ids = data.splits["test"].window_table()["interval_id"].unique()
     own = {i: np.asarray(c.read(i, "pose/normalize")) for i in ids}
@@ -328,6 +369,7 @@ def test_oracle_beats_the_mean_pose_on_a_coupled_corpus(ref20, data, truth):
     import h5py
 
     from pats.bench import read_truth
+
     _, res = ref20
     with h5py.File(truth, "r") as f:
         assert f.attrs["coupling"] == 1.0
@@ -348,6 +390,7 @@ def test_truth_without_oracle_is_refused_naming_the_file(data, truth, tmp_path):
     import h5py
 
     from pats.bench import read_truth
+
     old = tmp_path / "old_truth.h5"
     shutil.copy(truth, old)
     with h5py.File(old, "a") as f:
@@ -362,6 +405,7 @@ def test_truth_without_oracle_is_refused_naming_the_file(data, truth, tmp_path):
 def test_a_held_pose_is_at_chance_for_the_motion_classifier(ref20, data):
     from pats import metrics as pm
     from pats.models import checkpoint
+
     out, res = ref20
     clf = checkpoint.load(out / "classifier" / "classifier_velocity")
     held = np.repeat(data.windows("test")["pose/normalize"].numpy()[:, :1], 64, axis=1)  # each window's 1st frame
@@ -381,8 +425,9 @@ def test_the_permutation_test_of_audio_use_reuses_the_scored_control(ref20):
     assert perm["permutations"] == 9 and len(perm["null"]["pooled"]) == 9
     # the matched pairing is the model itself, the first re-pairing the scored shuffled-audio control
     assert perm["own"]["pooled"] == pytest.approx(res["runs"]["mixstage"]["seed0"]["pooled"]["pck"], abs=1e-12)
-    assert perm["null"]["pooled"][0] == pytest.approx(res["runs"]["shuffled_audio"]["seed0"]["pooled"]["pck"],
-                                                       abs=1e-12)
+    assert perm["null"]["pooled"][0] == pytest.approx(
+        res["runs"]["shuffled_audio"]["seed0"]["pooled"]["pck"], abs=1e-12
+    )
     assert set(perm["null"]["per_speaker"]) == set(SPEAKERS)
     t = res["headline"]["mixstage"]["audio_permutation"]
     assert t["permutations"] == 9 and 1 / 10 <= t["p"] <= 1.0
@@ -398,17 +443,20 @@ OFFICIAL_SPEAKERS = ["corden", "lec_cosmic", "corden|mirror"]
 def official(bench_corpus, truth, tmp_path_factory):
     out = tmp_path_factory.mktemp("official")
     settings = {**TINY, "speakers": OFFICIAL_SPEAKERS, "eval_every": 2, "permutations": 3}
-    return out, run_bench(bench_corpus, model="mixstage", seeds=(0,), steps=6, out=out, truth=truth,
-                          protocol="official", **settings)
+    return out, run_bench(
+        bench_corpus, model="mixstage", seeds=(0,), steps=6, out=out, truth=truth, protocol="official", **settings
+    )
 
 
 def _strided(bench_corpus, split, hop):
     """The split's windows as the original loader cuts them, normalised with the run's statistics."""
     from pats.dataset import PATSDataset
     from pats.stats import compute_stats
+
     stats = compute_stats(bench_corpus, OFFICIAL_SPEAKERS, ("pose/normalize", "audio/log_mel_400"), split="train")
-    ds = PATSDataset(bench_corpus, OFFICIAL_SPEAKERS, split=split, hop=hop, audio="strided", drop_joints="mixstage",
-                     stats=stats)
+    ds = PATSDataset(
+        bench_corpus, OFFICIAL_SPEAKERS, split=split, hop=hop, audio="strided", drop_joints="mixstage", stats=stats
+    )
     return ds, np.asarray(stats["pose/normalize"][0], np.float64).reshape(-1)
 
 
@@ -416,6 +464,7 @@ def _pixels(ds, z):
     """z-space (..., 96) -> (..., 104) pose/normalize pixels, 0 in the masked joints' columns."""
     from pats import metrics as pm
     from pats import skeleton as sk
+
     out = np.zeros(z.shape[:-1] + (sk.N_FEATURES,))
     out[..., sk.feature_columns(pm.KEPT_JOINTS)] = ds.denormalize("pose/normalize", np.asarray(z, np.float32))
     return out
@@ -424,6 +473,7 @@ def _pixels(ds, z):
 def test_official_protocol_selects_on_the_lowest_official_dev_spatialNorm(official, bench_corpus):
     from pats import metrics as pm
     from pats.models import checkpoint
+
     out, res = official
     cfg = res["config"]
     assert (cfg["protocol"], cfg["select"], cfg["audio"], cfg["dev_hop"]) == ("official", "spatialNorm", "strided", 5)
@@ -435,19 +485,20 @@ def test_official_protocol_selects_on_the_lowest_official_dev_spatialNorm(offici
     dev, mean = _strided(bench_corpus, "dev", 5)
     items = [dev[i] for i in range(len(dev))]
     model = checkpoint.load(out / "seed0" / "mixstage" / "best")
-    pred = model.generate(torch.stack([it["audio/log_mel_400"] for it in items]),
-                          torch.stack([it["style"] for it in items])).numpy()
+    pred = model.generate(
+        torch.stack([it["audio/log_mel_400"] for it in items]), torch.stack([it["style"] for it in items])
+    ).numpy()
     gt = torch.stack([it["pose/normalize"] for it in items]).numpy()
     order = np.random.default_rng(0).permutation(len(items))
     calls = [min(TINY["batch_size"], len(order) - i) for i in range(0, len(order), TINY["batch_size"])]
-    by_hand = pm.spatial_norm(_pixels(dev, pred)[order], _pixels(dev, gt)[order], mean, compat="mixstage",
-                              sizes=calls)
+    by_hand = pm.spatial_norm(_pixels(dev, pred)[order], _pixels(dev, gt)[order], mean, compat="mixstage", sizes=calls)
     assert by_hand == pytest.approx(sel["best_dev"], rel=1e-6)
     assert by_hand != pytest.approx(pm.spatial_norm(_pixels(dev, pred), _pixels(dev, gt), mean), rel=1e-9)
 
 
 def test_official_transfer_goes_to_the_next_speaker(official):
     from pats.bench import transfer_pairs
+
     _, res = official
     assert transfer_pairs(3, "official") == [(0, 1), (1, 2), (2, 0)]
     assert len(transfer_pairs(3)) == 6 and transfer_pairs(2, "official") == [(0, 1), (1, 0)]
@@ -464,6 +515,7 @@ def test_official_scores_are_the_metrics_of_the_interval_joined_generations(offi
     from pats.bench import EXPRESSIVE_METRICS
     from pats.models import checkpoint
     from pats.models.priors import compute_priors
+
     out, res = official
     test, mean = _strided(bench_corpus, "test", None)
     table = test.window_table()
@@ -489,16 +541,19 @@ def test_official_scores_are_the_metrics_of_the_interval_joined_generations(offi
         want = pm.pck(p, g, compat="mixstage", sizes=calls)
         want.update(pm.expressiveness(p, g, mean, compat="mixstage", sizes=calls))
         want["w1_velocity"] = pm.w1_velocity(p.reshape(-1, 64, 104), g.reshape(-1, 64, 104), compat="mixstage")
-        want["w1_acceleration"] = pm.w1_acceleration(p.reshape(-1, 64, 104), g.reshape(-1, 64, 104),
-                                                      compat="mixstage")
-        want["f1"] = pm.mode_f1(pm.mode_labels(p, priors, compat="mixstage", sizes=calls),
-                                pm.mode_labels(g, priors, compat="mixstage", sizes=calls), n_classes=8)
+        want["w1_acceleration"] = pm.w1_acceleration(p.reshape(-1, 64, 104), g.reshape(-1, 64, 104), compat="mixstage")
+        want["f1"] = pm.mode_f1(
+            pm.mode_labels(p, priors, compat="mixstage", sizes=calls),
+            pm.mode_labels(g, priors, compat="mixstage", sizes=calls),
+            n_classes=8,
+        )
         want["diversity"] = pm.diversity(p, mean)
         for key in ("pck_0.1", "pck_0.2", "pck", "f1", "diversity", *EXPRESSIVE_METRICS):
             assert got[key] == pytest.approx(want[key], rel=1e-9, abs=1e-12), (spk, key)
     # the running pck of three calls is not the mean of the pooled pck_0.1 and pck_0.2
-    assert seed0["pooled"]["pck"] != pytest.approx((seed0["pooled"]["pck_0.1"] + seed0["pooled"]["pck_0.2"]) / 2,
-                                                   rel=1e-9)
+    assert seed0["pooled"]["pck"] != pytest.approx(
+        (seed0["pooled"]["pck_0.1"] + seed0["pooled"]["pck_0.2"]) / 2, rel=1e-9
+    )
     assert set(seed0["pooled"]) >= set(EXPRESSIVE_METRICS)
     for name in ("mean_pose", "random_window", "shuffled_audio"):
         assert set(res["runs"][name]["seed0"]["pooled"]) >= set(EXPRESSIVE_METRICS)
@@ -509,21 +564,59 @@ def test_a_run_folder_is_not_resumed_under_another_protocol(ref20, official, ben
     from click.testing import CliRunner
 
     from pats_cli.main import main
+
     paper_out, paper = ref20
     official_out, _ = official
     assert paper["config"]["protocol"] == "paper"
     before = (paper_out / "results.json").read_bytes()
     with pytest.raises(ValueError, match=r"made under protocol 'paper'; it is not resumed under protocol 'official'"):
-        run_bench(bench_corpus, model="mixstage", seeds=(0,), steps=20, out=paper_out, truth=truth, protocol="official",
-                  **TINY)
+        run_bench(
+            bench_corpus,
+            model="mixstage",
+            seeds=(0,),
+            steps=20,
+            out=paper_out,
+            truth=truth,
+            protocol="official",
+            **TINY,
+        )
     with pytest.raises(ValueError, match=r"made under protocol 'official'"):
-        run_bench(bench_corpus, model="mixstage", seeds=(0,), steps=6, out=official_out, protocol="paper",
-                  **{**TINY, "speakers": OFFICIAL_SPEAKERS})
-    result = CliRunner().invoke(main, ["bench", "--corpus", str(bench_corpus), "--speakers", ",".join(SPEAKERS),
-                                       "--steps", "20", "--out", str(paper_out), "--protocol", "official"])
+        run_bench(
+            bench_corpus,
+            model="mixstage",
+            seeds=(0,),
+            steps=6,
+            out=official_out,
+            protocol="paper",
+            **{**TINY, "speakers": OFFICIAL_SPEAKERS},
+        )
+    result = CliRunner().invoke(
+        main,
+        [
+            "bench",
+            "--corpus",
+            str(bench_corpus),
+            "--speakers",
+            ",".join(SPEAKERS),
+            "--steps",
+            "20",
+            "--out",
+            str(paper_out),
+            "--protocol",
+            "official",
+        ],
+    )
     assert result.exit_code == 1 and "made under protocol 'paper'" in result.output
     assert "Traceback" not in result.output
     assert (paper_out / "results.json").read_bytes() == before
     with pytest.raises(ValueError, match="selects on dev spatialNorm"):
-        run_bench(bench_corpus, model="mixstage", seeds=(0,), steps=6, out=official_out, protocol="official",
-                  select="pck", **{**TINY, "speakers": OFFICIAL_SPEAKERS})
+        run_bench(
+            bench_corpus,
+            model="mixstage",
+            seeds=(0,),
+            steps=6,
+            out=official_out,
+            protocol="official",
+            select="pck",
+            **{**TINY, "speakers": OFFICIAL_SPEAKERS},
+        )

@@ -1,5 +1,6 @@
 """The benchmarks measure their ceilings on exactly the inputs that ingest reads (not their speed: that is
 theirs to report)."""
+
 import importlib.util
 import os
 from collections import Counter

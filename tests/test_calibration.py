@@ -1,6 +1,7 @@
 """The generated corpus is calibrated to real PATS statistics (issue 12): a still pose is far from a
 64-frame window's motion, the real oliver's per-joint spread is matched, and the coupling knob decides how
 much of the motion the audio determines."""
+
 import h5py
 import numpy as np
 import pytest

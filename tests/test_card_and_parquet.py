@@ -1,5 +1,6 @@
 """The dataset card (`pats info --card`) and the Parquet export (`pats export --layout parquet`): values read
 back with pandas and Hugging Face `datasets` equal to Corpus.read, one file per split, nothing half-written."""
+
 from __future__ import annotations
 
 import importlib.util
@@ -20,8 +21,9 @@ from pats.parquet import ParquetError, read_parquet_meta, write_parquet
 from pats.shards import KEYS, MANIFEST_COLUMNS
 from pats_cli.main import main
 
-needs_pyarrow = pytest.mark.skipif(importlib.util.find_spec("pyarrow") is None,
-                                   reason="the parquet layout needs pyarrow (pip install 'pats[parquet]')")
+needs_pyarrow = pytest.mark.skipif(
+    importlib.util.find_spec("pyarrow") is None, reason="the parquet layout needs pyarrow (pip install 'pats[parquet]')"
+)
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 
@@ -36,9 +38,17 @@ def corpus_dir(tmp_path_factory) -> Path:
     rc.video(raw, "v2", 3.0, words=False)
     rc.video(raw, "v3", 2.0)
     (raw / "audio" / "v3.wav").unlink()
-    rc.table(raw, [("a1", "alice", "train", "0.0", "2.0", "v1"), ("a2", "alice", "dev", "2.0", "4.0", "v1"),
-                   ("b1", "bob", "test", "0.0", "3.0", "v2"), ("c1", "carol", "train", "0.0", "2.0", "v3"),
-                   ("a1", "alice", "train", "0", "1", "v1")], {"v1": 30, "v2": 30, "v3": 25})
+    rc.table(
+        raw,
+        [
+            ("a1", "alice", "train", "0.0", "2.0", "v1"),
+            ("a2", "alice", "dev", "2.0", "4.0", "v1"),
+            ("b1", "bob", "test", "0.0", "3.0", "v2"),
+            ("c1", "carol", "train", "0.0", "2.0", "v3"),
+            ("a1", "alice", "train", "0", "1", "v1"),
+        ],
+        {"v1": 30, "v2": 30, "v3": 25},
+    )
     ingest(raw, root / "corpus", jobs=1)
     return root / "corpus"
 
@@ -58,6 +68,7 @@ def _cell(value, key: str) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------------------------- parquet
+
 
 @needs_pyarrow
 def test_parquet_rows_are_the_usable_intervals_with_values_equal_to_corpus_read(corpus_dir, exported):
@@ -117,8 +128,10 @@ def test_datasets_load_dataset_reads_the_export(corpus_dir, exported, tmp_path, 
     files = {s: str(exported / f"{s}.parquet") for s in ("train", "dev", "test")}
     ds = datasets.load_dataset("parquet", data_files=files, cache_dir=str(tmp_path / "hf"))
     assert {s: ds[s].num_rows for s in files} == {"train": 2, "dev": 1, "test": 1}
-    assert ds["train"].features["pose/normalize"] == datasets.Features.from_arrow_schema(
-        ds["train"].data.schema)["pose/normalize"]
+    assert (
+        ds["train"].features["pose/normalize"]
+        == datasets.Features.from_arrow_schema(ds["train"].data.schema)["pose/normalize"]
+    )
     corpus = Corpus(corpus_dir)
     item = ds["dev"].with_format("numpy")[0]
     assert item["interval_id"] == "a2"
@@ -146,11 +159,14 @@ def test_parquet_speakers_and_keys_and_a_stale_split_file(corpus_dir, tmp_path):
 
 
 @needs_pyarrow
-@pytest.mark.parametrize("kwargs, message", [
-    ({"speakers": ["nobody"]}, "'nobody'"),
-    ({"keys": ["pose/nosuch"]}, "pose/nosuch"),
-    ({"keys": ["text/bert"]}, "text/bert"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"speakers": ["nobody"]}, "'nobody'"),
+        ({"keys": ["pose/nosuch"]}, "pose/nosuch"),
+        ({"keys": ["text/bert"]}, "text/bert"),
+    ],
+)
 def test_parquet_refusals_write_nothing(corpus_dir, tmp_path, kwargs, message):
     with pytest.raises(ParquetError, match=re.escape(message)):
         write_parquet(corpus_dir, tmp_path / "out", **kwargs)
@@ -190,23 +206,28 @@ def test_an_import_of_the_release_keeps_float64_in_parquet_and_a_release_folder_
                 assert got.dtype == ref.dtype and np.array_equal(got, ref), (row["interval_id"], key)
         assert _cell(df.iloc[0]["pose/data"], "pose/data").dtype == np.float64  # as released, not rounded
     card = dataset_card(imported)
-    assert f"license: {PATS_LICENSE[0]}" in card and "pretty_name: \"PATS (Pose-Audio-Transcript-Style)\"" in card
+    assert f"license: {PATS_LICENSE[0]}" in card and 'pretty_name: "PATS (Pose-Audio-Transcript-Style)"' in card
 
 
 @needs_pyarrow
 def test_cli_export_parquet_prints_a_summary(corpus_dir, tmp_path):
     out = tmp_path / "out"
-    result = CliRunner().invoke(main, ["export", str(corpus_dir), str(out), "--layout", "parquet",
-                                       "--keys", "pose/data"], env={"PATS_PROGRESS_SECONDS": "0"})
+    result = CliRunner().invoke(
+        main,
+        ["export", str(corpus_dir), str(out), "--layout", "parquet", "--keys", "pose/data"],
+        env={"PATS_PROGRESS_SECONDS": "0"},
+    )
     assert result.exit_code == 0, result.output
     assert "intervals written: 4 (train 2, dev 1, test 1)" in result.output and "keys: pose/data" in result.output
-    again = CliRunner().invoke(main, ["export", str(corpus_dir), str(out), "--layout", "parquet"],
-                               env={"PATS_PROGRESS_SECONDS": "0"})
+    again = CliRunner().invoke(
+        main, ["export", str(corpus_dir), str(out), "--layout", "parquet"], env={"PATS_PROGRESS_SECONDS": "0"}
+    )
     assert again.exit_code == 0, again.output  # a folder holding an earlier export is written over
     assert not [p for p in out.iterdir() if p.name.endswith(".partial")]
 
 
 # ---------------------------------------------------------------------------------------------------- card
+
 
 def _front_matter(card: str) -> dict:
     yaml = pytest.importorskip("yaml", reason="PyYAML is not installed")
@@ -222,8 +243,7 @@ def test_the_card_has_hugging_face_front_matter_and_every_section(corpus_dir):
     assert meta["pretty_name"] == "corpus (PATS format)"
     headings = re.findall(r"^## (.+)$", card, flags=re.M)
     assert headings == ["Summary", "Speakers", "Splits", "Rejections", "Provenance", "Format", "Licence", "Citation"]
-    assert size_category(999) == "n<1K" and size_category(1000) == "1K<n<10K" and size_category(84_000) == \
-        "10K<n<100K"
+    assert size_category(999) == "n<1K" and size_category(1000) == "1K<n<10K" and size_category(84_000) == "10K<n<100K"
 
 
 def test_the_card_counts_speakers_splits_and_rejections(corpus_dir):
@@ -231,12 +251,14 @@ def test_the_card_counts_speakers_splits_and_rejections(corpus_dir):
     card = dataset_card(corpus)
     assert "| alice | 2 | 0.001 | 0.001 | 0.000 | 60 |" in card  # 2 s train, 2 s dev; 30 + 30 pose frames
     assert "| bob | 1 | 0.000 | 0.000 | 0.001 | 45 |" in card
-    assert re.search(r"^\| train \| 2 \| 2 \| 0:00:04 \| 0\.001 \| 2\.00 \| 2\.00 \| 2\.00 \| 2\.00 \| 60 \| 1 \|$",
-                     card, flags=re.M), card
+    assert re.search(
+        r"^\| train \| 2 \| 2 \| 0:00:04 \| 0\.001 \| 2\.00 \| 2\.00 \| 2\.00 \| 2\.00 \| 60 \| 1 \|$", card, flags=re.M
+    ), card
     assert re.search(r"^\| \*\*total\*\* \| 4 \| 3 \| 0:00:09 \|", card, flags=re.M)
     assert "| `duplicate_id` | row rejected | 1 |" in card and "| `audio_missing` | modality missing | 1 |" in card
     assert f"`{split_digest(corpus.manifest)}`" in card and f"`{corpus.info['vocab_digest']}`" in card
     from pats.card import _shard_digests
+
     assert all(f"| {name} | `{digest}` |" in card for name, digest in _shard_digests(corpus))
     assert "| `text/bert` |" not in card and "| `pose/data` | (T, 104) | float32 | 4 |" in card
     assert "| `audio/log_mel_400` | (A400, 64) | float32 | 3 |" in card  # c1 has no audio

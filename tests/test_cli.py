@@ -5,7 +5,10 @@ import rawcorpus as rc
 from pats_cli.main import main
 
 
-@pytest.mark.parametrize("command", [[], ["ingest"], ["info"], ["synth"], ["split"], ["import"], ["export"], ["bench"], ["render"], ["validate"]])
+@pytest.mark.parametrize(
+    "command",
+    [[], ["ingest"], ["info"], ["synth"], ["split"], ["import"], ["export"], ["bench"], ["render"], ["validate"]],
+)
 def test_every_command_has_help_with_an_example(command):
     result = CliRunner().invoke(main, command + ["--help"])
     assert result.exit_code == 0 and "Example" in result.output and "pats " in result.output

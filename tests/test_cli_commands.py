@@ -4,6 +4,7 @@ DATASET.md: the raw layout, the split column, the released layout and its round 
 
 One tiny generated corpus (2 speakers, 2 minutes) is made by `pats synth` and `pats ingest` once per module and
 only read afterwards; tests that change a corpus change a copy."""
+
 from __future__ import annotations
 
 import csv
@@ -37,14 +38,19 @@ ENV = {"PATS_PROGRESS_SECONDS": "0"}  # no progress lines: stdout and stderr hol
 SPEAKERS, MINUTES, SEED = 2, 2.0, 0
 SYNTH_ARGS = ["--speakers", str(SPEAKERS), "--minutes", str(MINUTES), "--seed", str(SEED)]
 #: The arrays of an ingested corpus (no text/bert, text/w2v).
-ARRAY_KEYS = ("pose/data", "pose/normalize", "pose/confidence", "audio/log_mel_400", "audio/log_mel_512",
-              "audio/silence", "text/tokens")
-WORD_KEYS = ("text/words/word", "text/words/start", "text/words/end", "text/words/start_frame",
-             "text/words/end_frame")
+ARRAY_KEYS = (
+    "pose/data",
+    "pose/normalize",
+    "pose/confidence",
+    "audio/log_mel_400",
+    "audio/log_mel_512",
+    "audio/silence",
+    "text/tokens",
+)
+WORD_KEYS = ("text/words/word", "text/words/start", "text/words/end", "text/words/start_frame", "text/words/end_frame")
 #: What `pats synth --help` and DATASET.md section 1 promise in a raw corpus.
 RAW_LAYOUT = ("intervals.csv", "videos.csv", "keypoints", "audio", "transcripts", "truth")
-PATS_COLUMNS = ["interval_id", "speaker", "dataset", "start_time", "end_time", "delta_time", "video_fn",
-                "video_link"]
+PATS_COLUMNS = ["interval_id", "speaker", "dataset", "start_time", "end_time", "delta_time", "video_fn", "video_link"]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
@@ -77,8 +83,11 @@ def seconds(ts: str) -> float:
 
 
 def digests(folder: Path) -> dict[str, str]:
-    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
 
 
 def png_size(path: Path) -> tuple[int, int]:
@@ -99,6 +108,7 @@ def copy(src: Path, dst: Path) -> Path:
 
 
 # ------------------------------------------------------------------------------------------- fixtures
+
 
 @pytest.fixture(scope="module")
 def synth(tmp_path_factory):
@@ -129,8 +139,10 @@ def many_videos(tmp_path_factory) -> Path:
             length = 1.0 + 0.25 * ((v * 5 + s) % 7)  # 1 s to 2.5 s
             rc.video(raw, name, length, fps=10.0, words=False)
             half = length / 2
-            rows += [(f"{name}a", f"spk{s}", "train", "0.0", f"{half - 0.05:.2f}", name),
-                     (f"{name}b", f"spk{s}", "train", f"{half:.2f}", f"{length - 0.1:.2f}", name)]
+            rows += [
+                (f"{name}a", f"spk{s}", "train", "0.0", f"{half - 0.05:.2f}", name),
+                (f"{name}b", f"spk{s}", "train", f"{half:.2f}", f"{length - 0.1:.2f}", name),
+            ]
             fps[name] = 10
     rc.table(raw, rows, fps)
     pats("ingest", raw, root / "corpus", "--jobs", "1")
@@ -156,20 +168,36 @@ def bench_run(corpus, tmp_path_factory) -> Path:
 
     out = tmp_path_factory.mktemp("bench_run") / "run"
     speakers = sorted(set(Corpus(corpus[0]).manifest.speaker))
-    run_bench(corpus[0], model="mixstage", speakers=speakers, preset="cpu", seeds=(0,), steps=4, out=out,
-              batch_size=8, eval_every=2, classifier_steps=2, model_settings={"scale": 0.0625},
-              classifier_settings={"scale": 0.0625}, permutations=9)
+    run_bench(
+        corpus[0],
+        model="mixstage",
+        speakers=speakers,
+        preset="cpu",
+        seeds=(0,),
+        steps=4,
+        out=out,
+        batch_size=8,
+        eval_every=2,
+        classifier_steps=2,
+        model_settings={"scale": 0.0625},
+        classifier_settings={"scale": 0.0625},
+        permutations=9,
+    )
     return out
 
 
 # ------------------------------------------------------------------------------------------- synth
 
+
 def test_synth_writes_the_documented_raw_layout_with_what_it_reports(synth):
     raw, printed = synth
     assert all((raw / name).exists() for name in RAW_LAYOUT), sorted(p.name for p in raw.iterdir())
     assert (raw / "truth" / "truth.h5").is_file()
-    m = re.fullmatch(r"wrote (.+): (\d+) speakers \(([^)]*)\), (\d+) videos, (\d+) intervals, (\d+) OpenPose frames, "
-                     r"([0-9.]+) min of synthetic audio, 0 faults in [0-9.]+ s\n", printed)
+    m = re.fullmatch(
+        r"wrote (.+): (\d+) speakers \(([^)]*)\), (\d+) videos, (\d+) intervals, (\d+) OpenPose frames, "
+        r"([0-9.]+) min of synthetic audio, 0 faults in [0-9.]+ s\n",
+        printed,
+    )
     assert m, printed
     speakers = m[3].split(", ")
     n_videos, n_intervals, n_frames, audio_min = int(m[4]), int(m[5]), int(m[6]), float(m[7])
@@ -215,14 +243,20 @@ def test_synth_writes_the_documented_raw_layout_with_what_it_reports(synth):
 def test_synth_same_seed_gives_the_same_bytes_in_another_process_and_another_seed_differs(synth, tmp_path):
     raw, printed = synth
     # a fresh interpreter with its own hash salt, as a user runs it
-    again = subprocess.run([sys.executable, "-m", "pats_cli.main", "synth", str(tmp_path / "again"), *SYNTH_ARGS],
-                           capture_output=True, text=True, timeout=300, cwd=REPO,
-                           env={**os.environ, **ENV, "PYTHONHASHSEED": "random"})
+    again = subprocess.run(
+        [sys.executable, "-m", "pats_cli.main", "synth", str(tmp_path / "again"), *SYNTH_ARGS],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=REPO,
+        env={**os.environ, **ENV, "PYTHONHASHSEED": "random"},
+    )
     assert again.returncode == 0, again.stderr
     a, b = digests(raw), digests(tmp_path / "again")
     assert a.keys() == b.keys() and [k for k in a if a[k] != b[k]] == []
-    assert again.stdout.split(" in ")[0].replace(str(tmp_path / "again"), "OUT") == \
-        printed.split(" in ")[0].replace(str(raw), "OUT")
+    assert again.stdout.split(" in ")[0].replace(str(tmp_path / "again"), "OUT") == printed.split(" in ")[0].replace(
+        str(raw), "OUT"
+    )
     other = pats("synth", tmp_path / "other", "--speakers", str(SPEAKERS), "--minutes", str(MINUTES), "--seed", "1")
     assert "2 speakers" in other.stdout
     c = digests(tmp_path / "other")
@@ -249,8 +283,10 @@ def test_ingest_of_synth_gives_a_corpus_validate_accepts(synth, corpus):
     raw, printed = synth
     path, ingested = corpus
     n = int(re.search(r"(\d+) intervals,", printed)[1])
-    assert f"rows in the interval table: {n}\nintervals ingested: {n} ({n} complete, 0 with a modality missing)" \
-        in ingested, ingested
+    assert (
+        f"rows in the interval table: {n}\nintervals ingested: {n} ({n} complete, 0 with a modality missing)"
+        in ingested
+    ), ingested
     assert all((path / f).exists() for f in ("manifest.csv", "rejects.csv", "vocab.txt", "corpus.json", "shards"))
     checked = pats("validate", path)
     shards = len(list((path / "shards").glob("*.h5")))
@@ -265,6 +301,7 @@ def test_ingest_of_synth_gives_a_corpus_validate_accepts(synth, corpus):
 
 
 # ------------------------------------------------------------------------------------------- split
+
 
 def test_split_by_ratio_puts_every_interval_in_one_split_whole_videos_near_the_ratios(many_videos, tmp_path):
     c = copy(many_videos, tmp_path / "a")
@@ -282,8 +319,7 @@ def test_split_by_ratio_puts_every_interval_in_one_split_whole_videos_near_the_r
         shares = rows.groupby("split").duration.sum() / rows.duration.sum()
         for split, want in (("train", 0.6), ("dev", 0.2), ("test", 0.2)):
             assert abs(shares[split] - want) <= largest, (speaker, shares.to_dict())
-    assert corpus.info["split"] == {"by": "ratio", "ratios": [0.6, 0.2], "seed": 5, "file": None,
-                                    "digest": digest[1]}
+    assert corpus.info["split"] == {"by": "ratio", "ratios": [0.6, 0.2], "seed": 5, "file": None, "digest": digest[1]}
     assert pats("validate", c).stdout.startswith("OK: ")
 
     # the same seed on another copy: the same manifest, byte for byte, and the same digest
@@ -320,11 +356,13 @@ def test_split_by_file_assigns_the_listed_intervals(corpus, tmp_path):
 def test_split_with_a_bad_option_is_one_line_and_changes_nothing(corpus, tmp_path):
     c = copy(corpus[0], tmp_path / "c")
     before = digests(c)
-    for argv, names in ((["--by", "ratio", "--ratios", "0.7"], "two numbers"),
-                        (["--by", "ratio", "--ratios", "0.6,0.2,0.2"], "two numbers"),
-                        (["--by", "ratio", "--ratios", "1.0,0"], "out of range"),
-                        (["--by", "file"], "--file"),
-                        (["--file", str(c / "manifest.csv")], "--by file")):
+    for argv, names in (
+        (["--by", "ratio", "--ratios", "0.7"], "two numbers"),
+        (["--by", "ratio", "--ratios", "0.6,0.2,0.2"], "two numbers"),
+        (["--by", "ratio", "--ratios", "1.0,0"], "out of range"),
+        (["--by", "file"], "--file"),
+        (["--file", str(c / "manifest.csv")], "--by file"),
+    ):
         line = error_line(pats("split", c, *argv, ok=False))
         assert names in line, (argv, line)
     assert digests(c) == before
@@ -332,14 +370,19 @@ def test_split_with_a_bad_option_is_one_line_and_changes_nothing(corpus, tmp_pat
 
 # ------------------------------------------------------------------------------------- export / import
 
+
 def test_export_writes_the_released_layout_of_the_split_corpus(synth, release):
     raw, _ = synth
     c, out, printed = release
     m = Corpus(c).manifest
     n = len(m)
     assert printed.startswith(f"intervals written: {n} (0 listed in missing_intervals.h5")
-    assert {p.name for p in out.iterdir()} == {"cmu_intervals_df.csv", "cmu_intervals_df_transforms.csv",
-                                              "missing_intervals.h5", "processed"}
+    assert {p.name for p in out.iterdir()} == {
+        "cmu_intervals_df.csv",
+        "cmu_intervals_df_transforms.csv",
+        "missing_intervals.h5",
+        "processed",
+    }
     files = sorted(str(p.relative_to(out / "processed")) for p in (out / "processed").rglob("*.h5"))
     assert files == sorted(f"{s}/{i}.h5" for s, i in zip(m.speaker, m.interval_id))
     # the interval table as the raw corpus had it, with `dataset` now the manifest's split
@@ -411,8 +454,9 @@ def test_import_float32_and_speakers(release, tmp_path):
     assert pats("validate", tmp_path / "f32").stdout.startswith("OK: ")
 
 
-@pytest.mark.skipif(importlib.util.find_spec("pyarrow") is None,
-                    reason="the parquet layout needs pyarrow (pip install 'pats[parquet]')")
+@pytest.mark.skipif(
+    importlib.util.find_spec("pyarrow") is None, reason="the parquet layout needs pyarrow (pip install 'pats[parquet]')"
+)
 def test_export_parquet_writes_one_file_per_split_with_the_corpus_values(release, tmp_path):
     c, _, _ = release
     src = Corpus(c)
@@ -420,8 +464,10 @@ def test_export_parquet_writes_one_file_per_split_with_the_corpus_values(release
     out = tmp_path / "parquet"
     result = pats("export", c, out, "--layout", "parquet")
     counts = m.split.value_counts()
-    assert f"intervals written: {len(m)} (train {counts['train']}, dev {counts['dev']}, test {counts['test']})" \
-        in result.stdout, result.stdout
+    assert (
+        f"intervals written: {len(m)} (train {counts['train']}, dev {counts['dev']}, test {counts['test']})"
+        in result.stdout
+    ), result.stdout
     assert sorted(p.name for p in out.iterdir()) == ["dev.parquet", "test.parquet", "train.parquet"]
     for split in ("train", "dev", "test"):
         df = pd.read_parquet(out / f"{split}.parquet")
@@ -440,6 +486,7 @@ def test_export_parquet_writes_one_file_per_split_with_the_corpus_values(release
 
 
 # ------------------------------------------------------------------------------------------- render
+
 
 def test_render_writes_the_videos_pictures_and_a_report_that_links_them(synth, bench_run):
     raw, _ = synth
@@ -478,8 +525,13 @@ def test_render_writes_the_videos_pictures_and_a_report_that_links_them(synth, b
         poster = video.with_suffix(".poster.png")
         assert png_size(poster) == first.shape[:2]
         import imageio_ffmpeg
-        probe = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-i", str(video)],
-                               capture_output=True, text=True, timeout=60)
+
+        probe = subprocess.run(
+            [imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-i", str(video)],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         assert re.search(r"Video: h264", probe.stderr) and re.search(r"Audio: aac", probe.stderr), probe.stderr
 
     # the report: every printed picture and video, each poster, linked by a path that exists

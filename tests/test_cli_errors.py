@@ -1,5 +1,6 @@
 """Bad arguments to every command: one line naming the argument, a non-zero exit, no traceback, nothing
 written; dev scores printed and plotted with their true sign; progress lines where stderr is a log file."""
+
 from __future__ import annotations
 
 import json
@@ -37,8 +38,11 @@ def work(tmp_path_factory) -> Path:
 
 def _snapshot(root: Path, skip: tuple[str, ...] = ()) -> dict[str, tuple[int, int]]:
     """Every path under root, files with their size and mtime (a folder's mtime moves with a skipped child)."""
-    return {str(p.relative_to(root)): (p.stat().st_size, p.stat().st_mtime_ns) if p.is_file() else (-1, 0)
-            for p in root.rglob("*") if not str(p.relative_to(root)).startswith(skip)}
+    return {
+        str(p.relative_to(root)): (p.stat().st_size, p.stat().st_mtime_ns) if p.is_file() else (-1, 0)
+        for p in root.rglob("*")
+        if not str(p.relative_to(root)).startswith(skip)
+    }
 
 
 def _one_error_line(output: str) -> str:
@@ -117,34 +121,61 @@ SWEEP = [
     ("export", "unknown name", "export {root}/corpus {out} --layout parquet --keys pose/nosuch", "--keys"),
     ("export", "unknown name", "export {root}/corpus {out} --layout parquet --keys text/bert", "text/bert"),
     ("bench", "missing path", "bench --corpus {root}/nowhere --speakers corden --out {out}", "--corpus"),
-    ("bench", "missing path", "bench --corpus {root}/corpus --speakers corden --truth {root}/no.h5 --out {out}",
-     "--truth"),
+    (
+        "bench",
+        "missing path",
+        "bench --corpus {root}/corpus --speakers corden --truth {root}/no.h5 --out {out}",
+        "--truth",
+    ),
     ("bench", "wrong kind", "bench --corpus {root}/raw --speakers corden --out {out}", "not a pats corpus"),
-    ("bench", "wrong kind", "bench --corpus {root}/corpus --speakers corden --truth {root}/file.txt --out {out}",
-     "not an HDF5 file"),
+    (
+        "bench",
+        "wrong kind",
+        "bench --corpus {root}/corpus --speakers corden --truth {root}/file.txt --out {out}",
+        "not an HDF5 file",
+    ),
     ("bench", "wrong kind", "bench --corpus {root}/corpus --speakers corden --out {root}/file.txt", "--out"),
     ("bench", "unknown name", "bench --corpus {root}/corpus --speakers nobody --out {out}", "nobody"),
     ("bench", "unknown name", "bench --corpus {root}/corpus --speakers corden,corden --out {out}", "corden"),
     ("bench", "unknown name", "bench --corpus {root}/corpus --speakers corden --model nosuch --out {out}", "--model"),
-    ("bench", "unknown name", "bench --corpus {root}/corpus --speakers corden --device gpu --out {out}",
-     "cpu, cuda, cuda:N"),
-    ("bench", "unknown name", "bench --corpus {root}/corpus --speakers corden --select nosuch --out {out}",
-     "--select"),
+    (
+        "bench",
+        "unknown name",
+        "bench --corpus {root}/corpus --speakers corden --device gpu --out {out}",
+        "cpu, cuda, cuda:N",
+    ),
+    ("bench", "unknown name", "bench --corpus {root}/corpus --speakers corden --select nosuch --out {out}", "--select"),
     ("bench", "unknown name", "bench --corpus {root}/corpus --suite table1 --models nosuch --out {out}", "--models"),
     ("bench", "unknown name", "bench --corpus {root}/corpus --suite table9 --out {out}", "--suite"),
     ("bench", "unknown name", "bench --corpus {root}/corpus --speakers corden --models s2g --out {out}", "--models"),
-    ("bench", "unknown name", "bench --corpus {root}/corpus --speakers corden --protocol official --select pck "
-     "--out {out}", "spatialNorm"),
+    (
+        "bench",
+        "unknown name",
+        "bench --corpus {root}/corpus --speakers corden --protocol official --select pck --out {out}",
+        "spatialNorm",
+    ),
     ("bench", "bad number", "bench --corpus {root}/corpus --speakers corden --steps 0 --out {out}", "--steps"),
     ("bench", "bad number", "bench --corpus {root}/corpus --speakers corden --seeds -1 --out {out}", "--seeds"),
     ("bench", "bad number", "bench --corpus {root}/corpus --speakers corden --seeds a --out {out}", "--seeds"),
     ("bench", "bad number", "bench --corpus {root}/corpus --speakers corden --lr 0 --out {out}", "--lr"),
-    ("bench", "bad number", "bench --corpus {root}/corpus --speakers corden --eval-every 0 --out {out}",
-     "--eval-every"),
-    ("bench", "bad number", "bench --corpus {root}/corpus --speakers corden --permutations 0 --out {out}",
-     "--permutations"),
-    ("bench", "bad number", "bench --corpus {root}/corpus --speakers corden --batch-size 100000 --out {out}",
-     "batch_size"),
+    (
+        "bench",
+        "bad number",
+        "bench --corpus {root}/corpus --speakers corden --eval-every 0 --out {out}",
+        "--eval-every",
+    ),
+    (
+        "bench",
+        "bad number",
+        "bench --corpus {root}/corpus --speakers corden --permutations 0 --out {out}",
+        "--permutations",
+    ),
+    (
+        "bench",
+        "bad number",
+        "bench --corpus {root}/corpus --speakers corden --batch-size 100000 --out {out}",
+        "batch_size",
+    ),
     ("render", "missing path", "render {root}/nowhere --out {out}", "RUN"),
     ("render", "missing path", "render {root}/broken --corpus {root}/nowhere --out {out}", "--corpus"),
     ("render", "wrong kind", "render {root}/empty --out {out}", "results.json"),
@@ -154,8 +185,9 @@ SWEEP = [
 ]
 
 
-@pytest.mark.parametrize("command, kind, argv, names", SWEEP, ids=[f"{c}-{k}-{i}" for i, (c, k, _, _) in
-                                                                  enumerate(SWEEP)])
+@pytest.mark.parametrize(
+    "command, kind, argv, names", SWEEP, ids=[f"{c}-{k}-{i}" for i, (c, k, _, _) in enumerate(SWEEP)]
+)
 def test_every_bad_argument_is_one_line_naming_it_and_leaves_nothing(work, command, kind, argv, names):
     args = [a.format(root=work, out=work / "out") for a in argv.split()]
     # an accepted speaker set may cache its normalisation statistics with the corpus before a later refusal
@@ -177,6 +209,7 @@ def test_a_bad_progress_interval_is_refused_before_the_command(work):
 
 # ----------------------------------------------------------------------------------- the issue's rows
 
+
 def test_split_of_a_folder_that_is_not_a_corpus_is_one_line(work):
     line = _refused(work, ["split", str(work / "empty")], "not a pats corpus")
     assert "pats ingest" in line
@@ -192,33 +225,69 @@ def test_export_parquet_without_pyarrow_is_one_line_with_the_install_command(wor
     # imported in this process with pyarrow, would keep using it).
     code = "import sys; sys.modules['pyarrow'] = None; from pats_cli.main import main; main()"
     before = _snapshot(work)
-    result = subprocess.run([sys.executable, "-c", code, "export", str(work / "corpus"), str(work / "out"),
-                             "--layout", "parquet"], capture_output=True, text=True, timeout=120,
-                            cwd=Path(__file__).resolve().parents[1])
+    result = subprocess.run(
+        [sys.executable, "-c", code, "export", str(work / "corpus"), str(work / "out"), "--layout", "parquet"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=Path(__file__).resolve().parents[1],
+    )
     assert result.returncode == 1 and "Traceback" not in result.stderr, result.stderr
-    assert _one_error_line(result.stdout + result.stderr) == \
-        "Error: the parquet layout needs pyarrow, which is not installed: pip install 'pats[parquet]'"
+    assert (
+        _one_error_line(result.stdout + result.stderr)
+        == "Error: the parquet layout needs pyarrow, which is not installed: pip install 'pats[parquet]'"
+    )
     assert not (work / "out").exists() and _snapshot(work) == before
 
 
 def test_bench_with_an_unknown_speaker_leaves_no_out_folder(work):
-    line = _refused(work, ["bench", "--corpus", str(work / "corpus"), "--speakers", "nobody", "--out",
-                           str(work / "out")], "'nobody'")
+    line = _refused(
+        work,
+        ["bench", "--corpus", str(work / "corpus"), "--speakers", "nobody", "--out", str(work / "out")],
+        "'nobody'",
+    )
     assert "corden" in line  # the speakers the corpus has
 
 
 def test_bench_with_an_unknown_device_is_refused_before_anything_is_written(work):
-    line = _refused(work, ["bench", "--corpus", str(work / "corpus"), "--speakers", "corden", "--device", "gpu",
-                           "--out", str(work / "out")], "--device")
+    line = _refused(
+        work,
+        [
+            "bench",
+            "--corpus",
+            str(work / "corpus"),
+            "--speakers",
+            "corden",
+            "--device",
+            "gpu",
+            "--out",
+            str(work / "out"),
+        ],
+        "--device",
+    )
     assert "'gpu'" in line and "cpu, cuda, cuda:N" in line and "ipu" not in line  # not torch's 20 types
 
 
 def test_bench_on_a_torch_without_cuda_refuses_cuda_in_one_line(work):
     import torch
+
     if torch.cuda.is_available():
         pytest.skip("this torch has CUDA")
-    _refused(work, ["bench", "--corpus", str(work / "corpus"), "--speakers", "corden", "--device", "cuda",
-                    "--out", str(work / "out")], "no CUDA device")
+    _refused(
+        work,
+        [
+            "bench",
+            "--corpus",
+            str(work / "corpus"),
+            "--speakers",
+            "corden",
+            "--device",
+            "cuda",
+            "--out",
+            str(work / "out"),
+        ],
+        "no CUDA device",
+    )
 
 
 def test_select_pck_prints_and_plots_the_true_dev_pck(work, tmp_path, monkeypatch):
@@ -226,10 +295,29 @@ def test_select_pck_prints_and_plots_the_true_dev_pck(work, tmp_path, monkeypatc
     from pats.bench import _better, dev_history
 
     run = tmp_path / "run"
-    result = CliRunner().invoke(main, ["bench", "--corpus", str(work / "corpus"), "--speakers", "corden",
-                                       "--steps", "4", "--eval-every", "2", "--select", "pck", "--batch-size", "8",
-                                       "--permutations", "3", "--out", str(run)],
-                                env={"PATS_PROGRESS_SECONDS": "0"})
+    result = CliRunner().invoke(
+        main,
+        [
+            "bench",
+            "--corpus",
+            str(work / "corpus"),
+            "--speakers",
+            "corden",
+            "--steps",
+            "4",
+            "--eval-every",
+            "2",
+            "--select",
+            "pck",
+            "--batch-size",
+            "8",
+            "--permutations",
+            "3",
+            "--out",
+            str(run),
+        ],
+        env={"PATS_PROGRESS_SECONDS": "0"},
+    )
     assert result.exit_code == 0, result.output
     printed = [float(v) for v in re.findall(r"dev PCK (-?[0-9.]+)", result.stderr)]
     assert len(printed) == 2 and all(0 < v <= 1 for v in printed), result.stderr
@@ -255,10 +343,14 @@ def test_select_pck_prints_and_plots_the_true_dev_pck(work, tmp_path, monkeypatc
 
 # ------------------------------------------------------------------------------------------- progress
 
+
 @pytest.mark.parametrize("command, unit", [("synth", "videos"), ("ingest", "intervals")])
 def test_progress_in_a_log_prints_lines_with_count_rate_and_eta(work, tmp_path, command, unit):
-    argv = (["synth", str(tmp_path / "out"), "--speakers", "2", "--minutes", "1"] if command == "synth"
-            else ["ingest", str(work / "raw"), str(tmp_path / "out"), "--jobs", "1"])
+    argv = (
+        ["synth", str(tmp_path / "out"), "--speakers", "2", "--minutes", "1"]
+        if command == "synth"
+        else ["ingest", str(work / "raw"), str(tmp_path / "out"), "--jobs", "1"]
+    )
     result = CliRunner().invoke(main, argv, env={"PATS_PROGRESS_SECONDS": "0.001"})
     assert result.exit_code == 0, result.output
     lines = result.stderr.splitlines()

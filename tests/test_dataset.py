@@ -1,5 +1,6 @@
 """PATSDataset: windows, alignment of the modalities, the original loader's strided rule, virtual speakers,
 normalisation statistics, samplers and DataLoader workers (pats.dataset, pats.transforms, pats.samplers)."""
+
 from __future__ import annotations
 
 import pickle
@@ -27,6 +28,7 @@ from pats.synth import synthesize
 
 # ------------------------------------------------------------------------------------------ sources
 
+
 class ArraySource:
     """The reader interface (manifest + read) over arrays in memory: exact control of every length."""
 
@@ -35,13 +37,23 @@ class ArraySource:
         for n, iv in enumerate(intervals):
             arrays = iv["arrays"]
             T = len(arrays["pose/normalize"])
-            rows.append({
-                "interval_id": iv["id"], "speaker": iv["speaker"], "video": f"v{n}", "split": iv.get("split", "train"),
-                "start": float(iv.get("start", 10.0 * n)), "end": float(iv.get("start", 10.0 * n)) + T / 15,
-                "duration": T / 15, "status": "ok", "n_frames": T, "pose_length": T,
-                "log_mel_400_length": len(arrays.get("audio/log_mel_400", ())),
-                "log_mel_512_length": len(arrays.get("audio/log_mel_512", ())), "audio_sr": 44100,
-            })
+            rows.append(
+                {
+                    "interval_id": iv["id"],
+                    "speaker": iv["speaker"],
+                    "video": f"v{n}",
+                    "split": iv.get("split", "train"),
+                    "start": float(iv.get("start", 10.0 * n)),
+                    "end": float(iv.get("start", 10.0 * n)) + T / 15,
+                    "duration": T / 15,
+                    "status": "ok",
+                    "n_frames": T,
+                    "pose_length": T,
+                    "log_mel_400_length": len(arrays.get("audio/log_mel_400", ())),
+                    "log_mel_512_length": len(arrays.get("audio/log_mel_512", ())),
+                    "audio_sr": 44100,
+                }
+            )
             self.arrays[iv["id"]] = arrays
         self.manifest = pd.DataFrame(rows)
 
@@ -55,8 +67,11 @@ def _ramp(n, f):
 
 
 def _interval(iid, speaker, T, a400=None, a512=None, split="train", start=None):
-    arrays = {"pose/normalize": _ramp(T, 104), "audio/log_mel_400": _ramp(a400 or int(T / 15 * 100) - 2, 64),
-              "audio/log_mel_512": _ramp(a512 or int(T / 15 * 86), 128)}
+    arrays = {
+        "pose/normalize": _ramp(T, 104),
+        "audio/log_mel_400": _ramp(a400 or int(T / 15 * 100) - 2, 64),
+        "audio/log_mel_512": _ramp(a512 or int(T / 15 * 86), 128),
+    }
     iv = {"id": iid, "speaker": speaker, "split": split, "arrays": arrays}
     if start is not None:
         iv["start"] = start
@@ -82,6 +97,7 @@ def synth(tmp_path_factory):
 
 
 # ------------------------------------------------------------------------------------------ windows
+
 
 def test_window_counts_non_overlapping_and_with_a_hop(small):
     d = PATSDataset(small, ["a"], window=64)
@@ -133,6 +149,7 @@ def test_drop_joints_mixstage_removes_the_neck_nose_and_eye_columns():
 
 
 # ---------------------------------------------------------------------------------------- alignment
+
 
 def test_time_mode_audio_frames_are_those_centred_in_the_pose_span(small):
     d = PATSDataset(small, ["a"], hop=13, modalities=("pose/normalize", "audio/log_mel_400"))
@@ -209,12 +226,14 @@ def test_all_modalities_of_an_item_cover_the_window_time(synth):
 
 # ------------------------------------------------------------------------------------------ strided
 
+
 @pytest.fixture(scope="module")
 def pats109():
     """Intervals with the lengths of the real PATS interval cmu0000033570: 109 pose frames, 721
     log_mel_400 rows, 624 log_mel_512 rows; and the T = 292 example of pats-format.md 6.3."""
-    return ArraySource([_interval("r109", "noah", 109, a400=721, a512=624),
-                        _interval("r292", "noah", 292, a400=1947, a512=1680)])
+    return ArraySource(
+        [_interval("r109", "noah", 109, a400=721, a512=624), _interval("r292", "noah", 292, a400=1947, a512=1680)]
+    )
 
 
 def test_strided_mode_reproduces_the_original_loaders_window_counts(pats109):
@@ -224,12 +243,19 @@ def test_strided_mode_reproduces_the_original_loaders_window_counts(pats109):
     # log_mel_400 range(0, 1505, 442) -> 4; log_mel_512 range(0, 1298, 382) -> 4
     d = PATSDataset(pats109, ["noah"], modalities=both, audio="strided")
     assert d.window_table().groupby("interval_id").size().to_dict() == {"r109": 1, "r292": 4}
+
     # window_hop=5: pose steps 5 -> range(0, 45, 5) = 9; log_mel_400 step int(5*7)=35 -> range(0, 279, 35) = 8;
     # log_mel_512 step int(5*6)=30 -> range(0, 242, 30) = 9.   T=292: 46 pose starts; 400: ceil(1505/35) = 43;
     # 512: ceil(1298/30) = 44
     def counts(mods):
-        return PATSDataset(pats109, ["noah"], modalities=mods, audio="strided", hop=5) \
-            .window_table().groupby("interval_id").size().to_dict()
+        return (
+            PATSDataset(pats109, ["noah"], modalities=mods, audio="strided", hop=5)
+            .window_table()
+            .groupby("interval_id")
+            .size()
+            .to_dict()
+        )
+
     assert counts(("pose/normalize",)) == {"r109": 9, "r292": 46}
     assert counts(("pose/normalize", "audio/log_mel_400")) == {"r109": 8, "r292": 43}
     assert counts(("pose/normalize", "audio/log_mel_512")) == {"r109": 9, "r292": 44}
@@ -252,10 +278,11 @@ def test_strided_mode_on_the_real_pats_interval(shared_data, pats109):
     src = ArraySource([{"id": "cmu0000033570", "speaker": "noah", "arrays": arrays}])
     d = PATSDataset(src, ["noah"], modalities=tuple(arrays), audio="strided", hop=5)
     assert len(d) == 8
-    assert np.allclose(d[3]["audio/log_mel_400"].numpy(), arrays["audio/log_mel_400"][105:105 + 442:7])
+    assert np.allclose(d[3]["audio/log_mel_400"].numpy(), arrays["audio/log_mel_400"][105 : 105 + 442 : 7])
 
 
 # ----------------------------------------------------------------------------------------- speakers
+
 
 def test_speaker_ids_and_available_speakers(synth, small):
     assert len(PATS_SPEAKERS) == 25 and PATS_SPEAKERS[0] == "oliver" and PATS_SPEAKERS[24] == "noah"
@@ -275,6 +302,7 @@ def test_speaker_ids_and_available_speakers(synth, small):
 
 
 # --------------------------------------------------------------------------------------- transforms
+
 
 def _speed(pose, joint, ref=None):
     x, y = pose[:, joint], pose[:, sk.N_JOINTS + joint]
@@ -309,22 +337,25 @@ def test_arm_variants_make_the_chosen_arm_the_one_that_moves(synth, speaker):
     out = synth[1]
     mods = ("pose/normalize", "pose/confidence")
     base = PATSDataset(out, [speaker], modalities=mods, split=None)
-    variants = {t: PATSDataset(out, [f"{speaker}|{t}"], modalities=mods, split=None)
-                for t in ("rightarm", "leftarm", "botharm")}
+    variants = {
+        t: PATSDataset(out, [f"{speaker}|{t}"], modalities=mods, split=None) for t in ("rightarm", "leftarm", "botharm")
+    }
 
     def speeds(d, ref):
-        r = np.mean([_speed(d[i]["pose/normalize"].numpy(), sk.RWRIST, sk.RSHOULDER if ref else None)
-                     for i in range(len(d))])
-        l = np.mean([_speed(d[i]["pose/normalize"].numpy(), sk.LWRIST, sk.LSHOULDER if ref else None)
-                     for i in range(len(d))])
+        r = np.mean(
+            [_speed(d[i]["pose/normalize"].numpy(), sk.RWRIST, sk.RSHOULDER if ref else None) for i in range(len(d))]
+        )
+        l = np.mean(
+            [_speed(d[i]["pose/normalize"].numpy(), sk.LWRIST, sk.LSHOULDER if ref else None) for i in range(len(d))]
+        )
         return r, l
 
     br, bl = speeds(base, True)
     r, l = speeds(variants["rightarm"], True)
-    assert l == pytest.approx(0.0, abs=1e-3) and r > 0.5 * max(br, bl)   # the left arm is held still
+    assert l == pytest.approx(0.0, abs=1e-3) and r > 0.5 * max(br, bl)  # the left arm is held still
     r, l = speeds(variants["leftarm"], True)
     assert r == pytest.approx(0.0, abs=1e-3) and l > 0.5 * max(br, bl)
-    r, l = speeds(variants["rightarm"], False)                            # seen from the neck, too
+    r, l = speeds(variants["rightarm"], False)  # seen from the neck, too
     assert r > 3 * l
     r, l = speeds(variants["leftarm"], False)
     assert l > 3 * r
@@ -424,6 +455,7 @@ def test_muvar_files_read_with_the_same_layout(shared_data):
 
 # ----------------------------------------------------------------------------------------- samplers
 
+
 def _three_speakers(n=(10, 7, 4)):
     ivs = []
     for spk, count in zip("abc", n):
@@ -498,6 +530,7 @@ def test_distributed_ranks_are_disjoint_and_cover_every_window():
 
 # -------------------------------------------------------------------------------- workers and memory
 
+
 def _key(item):
     return item["meta"]["interval_id"], int(item["meta"]["idx"])
 
@@ -510,8 +543,11 @@ def test_dataloader_with_two_workers_gives_the_same_items(synth):
         got = {}
         for batch in DataLoader(d, batch_size=4, num_workers=workers):
             for j, (iid, idx) in enumerate(zip(batch["meta"]["interval_id"], batch["meta"]["idx"].tolist())):
-                got[(iid, idx)] = (batch["pose/normalize"][j].double().sum().item(),
-                                   batch["audio/log_mel_400"][j].double().sum().item(), batch["style"][j].item())
+                got[(iid, idx)] = (
+                    batch["pose/normalize"][j].double().sum().item(),
+                    batch["audio/log_mel_400"][j].double().sum().item(),
+                    batch["style"][j].item(),
+                )
         return got
 
     zero, two = collect(0), collect(2)
@@ -521,8 +557,12 @@ def test_dataloader_with_two_workers_gives_the_same_items(synth):
 
 
 def test_in_memory_and_pickled_datasets_give_the_same_items(synth):
-    args = dict(speakers=["ytch_prof", "corden|botharm"], split=None, hop=40,
-                modalities=("pose/normalize", "audio/log_mel_400", "audio/silence", "text/tokens"))
+    args = dict(
+        speakers=["ytch_prof", "corden|botharm"],
+        split=None,
+        hop=40,
+        modalities=("pose/normalize", "audio/log_mel_400", "audio/silence", "text/tokens"),
+    )
     lazy = PATSDataset(synth[1], **args)
     mem = PATSDataset(synth[1], in_memory=True, **args)
     clone = pickle.loads(pickle.dumps(lazy))
@@ -553,6 +593,7 @@ def test_bad_requests_are_clear_errors(synth, small):
 
 # -------------------------------------------------------------------------------- whole batches
 
+
 def _same_batch(a, b, keys):
     for key in keys + ("style", "speaker_id"):
         assert a[key].dtype == b[key].dtype and torch.equal(a[key], b[key]), key
@@ -565,12 +606,22 @@ def _same_batch(a, b, keys):
 @pytest.mark.parametrize("audio", ["time", "resample", "strided"])
 def test_a_batch_read_at_once_equals_its_items_collated(synth, audio):
     from torch.utils.data import default_collate
+
     keys = ("pose/normalize", "pose/confidence", "audio/log_mel_400", "audio/silence", "text/tokens")
     speakers = ["corden", "lec_cosmic|mirror", "ytch_prof|leftarm", "corden|botharm"]
     stats = compute_stats(synth[1], speakers, keys, split=None)
     for in_memory in (False, True):
-        d = PATSDataset(synth[1], speakers, split=None, modalities=keys, hop=9, audio=audio, drop_joints="mixstage",
-                        stats=stats, in_memory=in_memory)
+        d = PATSDataset(
+            synth[1],
+            speakers,
+            split=None,
+            modalities=keys,
+            hop=9,
+            audio=audio,
+            drop_joints="mixstage",
+            stats=stats,
+            in_memory=in_memory,
+        )
         idx = np.random.default_rng(3).permutation(len(d))[:40].tolist() + [len(d) - 1, 0, -1]  # last windows: edges
         items = d.__getitems__(idx)
         by_item = default_collate([d[i] for i in idx])
@@ -581,9 +632,16 @@ def test_a_batch_read_at_once_equals_its_items_collated(synth, audio):
 
 def test_batches_of_a_source_with_read_only_pad_past_the_end_as_items_do(small):
     from torch.utils.data import default_collate
+
     for audio in ("time", "resample", "strided"):
-        d = PATSDataset(small, ["a", "b"], split=None, hop=3, audio=audio,
-                        modalities=("pose/normalize", "audio/log_mel_400", "audio/log_mel_512"))
+        d = PATSDataset(
+            small,
+            ["a", "b"],
+            split=None,
+            hop=3,
+            audio=audio,
+            modalities=("pose/normalize", "audio/log_mel_400", "audio/log_mel_512"),
+        )
         idx = list(range(len(d)))  # every window, the last ones of each interval past the end of its audio
         _same_batch(d.batch(idx), default_collate([d[i] for i in idx]), d.modalities)
 
@@ -595,7 +653,7 @@ def test_items_keep_the_stored_dtype_unless_a_float_dtype_is_asked(small, synth)
     assert d64.dtypes["pose/normalize"] == np.float64 and d32.dtypes["pose/normalize"] == np.float32
     a, b = d64[3], d32[3]
     assert a["pose/normalize"].dtype == torch.float64 and b["pose/normalize"].dtype == torch.float32
-    want = (_ramp(128, 104)[a["meta"]["idx"] * 64:][:64] - 2.0) / np.sqrt(4.0 + 1e-8)
+    want = (_ramp(128, 104)[a["meta"]["idx"] * 64 :][:64] - 2.0) / np.sqrt(4.0 + 1e-8)
     assert np.array_equal(a["pose/normalize"].numpy(), want)
     assert torch.allclose(a["pose/normalize"].float(), b["pose/normalize"])
     assert PATSDataset(small, ["a"], dtype=torch.float64).dtypes["audio/log_mel_400"] == np.float64
@@ -606,10 +664,16 @@ def test_items_keep_the_stored_dtype_unless_a_float_dtype_is_asked(small, synth)
 
 
 def test_workers_hand_over_the_same_batches_kept_or_not(synth):
-    d = PATSDataset(synth[1], ["corden", "ytch_prof|mirror"], split=None, hop=4, drop_joints="mixstage",
-                    modalities=("pose/normalize", "audio/log_mel_400", "audio/silence"))
-    order = np.random.default_rng(0).permutation(len(d))[:32 * 20].tolist()
-    want = [d.batch(order[i:i + 32]) for i in range(0, len(order), 32)]
+    d = PATSDataset(
+        synth[1],
+        ["corden", "ytch_prof|mirror"],
+        split=None,
+        hop=4,
+        drop_joints="mixstage",
+        modalities=("pose/normalize", "audio/log_mel_400", "audio/silence"),
+    )
+    order = np.random.default_rng(0).permutation(len(d))[: 32 * 20].tolist()
+    want = [d.batch(order[i : i + 32]) for i in range(0, len(order), 32)]
     loader = d.loader(batch_size=32, sampler=order, num_workers=2)
     assert loader.persistent_workers and loader.collate_fn is d.collate
     for _epoch in range(2):  # the second epoch reuses the workers and their shared memory
@@ -630,6 +694,7 @@ def test_chunk_reader_reads_windows_across_chunks_and_scattered_runs(tmp_path):
     import os
 
     from pats.corpus import _ChunkReader
+
     path = tmp_path / "chunks.h5"
     rows = np.random.default_rng(0).normal(size=(1000, 64)).astype(np.float32)
     with h5py.File(path, "w", rdcc_nbytes=0) as h5:  # written in parts, another dataset between: several runs
@@ -637,7 +702,7 @@ def test_chunk_reader_reads_windows_across_chunks_and_scattered_runs(tmp_path):
         other = h5.create_dataset("y", shape=(0, 64), maxshape=(None, 64), chunks=(16, 64), dtype=np.float32)
         for a in range(0, 1000, 300):
             ds.resize(min(a + 300, 1000), axis=0)
-            ds[a:a + 300] = rows[a:a + 300]
+            ds[a : a + 300] = rows[a : a + 300]
             other.resize(len(other) + 64, axis=0)
             other[-64:] = 1.0
     with h5py.File(path, "r") as h5:
@@ -647,7 +712,7 @@ def test_chunk_reader_reads_windows_across_chunks_and_scattered_runs(tmp_path):
         out = np.zeros((len(first) + 2, 70, 64), np.float32)
         reader.read_many(first, 70, out, list(range(2, 2 + len(first))))
         for slot, a in enumerate(first.tolist(), start=2):
-            assert np.array_equal(out[slot], rows[a:a + 70]), a
+            assert np.array_equal(out[slot], rows[a : a + 70]), a
         assert not out[:2].any()
         os.close(reader.fd)
 
@@ -665,4 +730,6 @@ def test_a_missing_or_file_path_is_named_as_such(tmp_path):
 def test_an_unknown_split_is_refused_not_an_empty_dataset(small, split):
     with pytest.raises(ValueError, match="split: one of train, dev, test"):
         PATSDataset(small, ["a", "b"], split=split)
-    assert len(PATSDataset(small, ["a", "b"], split=["train", "dev"])) == len(PATSDataset(small, ["a", "b"], split=None))
+    assert len(PATSDataset(small, ["a", "b"], split=["train", "dev"])) == len(
+        PATSDataset(small, ["a", "b"], split=None)
+    )

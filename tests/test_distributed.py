@@ -1,5 +1,6 @@
 """Data-parallel `pats bench` (issue 7): two gloo ranks under torchrun against one process with the same
 global batch."""
+
 from __future__ import annotations
 
 import json
@@ -34,9 +35,28 @@ def _free_port() -> int:
 
 
 def _torchrun(corpus_dir, out, steps) -> str:
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", f"--master_port={_free_port()}",
-           "-m", "pats_cli.main", "bench", "--corpus", str(corpus_dir), "--speakers", ",".join(SPEAKERS),
-           "--steps", str(steps), "--batch-size", str(BATCH), "--eval-every", str(EVERY), "--out", str(out)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--nproc_per_node=2",
+        f"--master_port={_free_port()}",
+        "-m",
+        "pats_cli.main",
+        "bench",
+        "--corpus",
+        str(corpus_dir),
+        "--speakers",
+        ",".join(SPEAKERS),
+        "--steps",
+        str(steps),
+        "--batch-size",
+        str(BATCH),
+        "--eval-every",
+        str(EVERY),
+        "--out",
+        str(out),
+    ]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     done = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-4000:]
@@ -79,8 +99,17 @@ def test_ranks_draw_the_per_window_noise_one_process_draws():
 def single(bench_corpus, ddp):  # noqa: F811
     """One process, the same global batch; it shares the torchrun run's speaker classifier."""
     out = ddp.parent / "single"
-    run_bench(bench_corpus, model="mixstage", speakers=SPEAKERS, seeds=(0,), steps=STEPS, batch_size=BATCH,
-              eval_every=EVERY, out=out, classifier_dir=ddp / "classifier")
+    run_bench(
+        bench_corpus,
+        model="mixstage",
+        speakers=SPEAKERS,
+        seeds=(0,),
+        steps=STEPS,
+        batch_size=BATCH,
+        eval_every=EVERY,
+        out=out,
+        classifier_dir=ddp / "classifier",
+    )
     return _losses(out)
 
 
@@ -95,7 +124,7 @@ def ddp(bench_corpus, tmp_path_factory):  # noqa: F811
 
 def _assert_close(losses, ref):
     # every rank took the coin flip one process takes (a rank that differed would have raised)
-    assert [x["d_step"] for x in losses] == [x["d_step"] for x in ref[:len(losses)]]
+    assert [x["d_step"] for x in losses] == [x["d_step"] for x in ref[: len(losses)]]
     for got, want in zip(losses, ref):
         for key, tol in TOL.items():
             if key in want:

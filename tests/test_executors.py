@@ -1,4 +1,5 @@
 """The local process pool of ingest: ordered, lazy, errors as themselves, and a dead worker is an error, never a hang."""
+
 import functools
 import itertools
 import multiprocessing as mp

@@ -1,6 +1,7 @@
 """Faults during ingest (issue 7): a worker killed, a full disk, a read-only folder, a reader of a corpus
 being rewritten. In every case no shard is corrupted, nothing written is lost, and the message says what
 happened. (kill -9 of the coordinating process is in test_ingest_kill.py.)"""
+
 import os
 import resource
 import shutil
@@ -54,8 +55,18 @@ def reference(raw, tmp_path_factory):
 
 
 def _cmd(raw: Path, out: Path) -> list[str]:
-    return [sys.executable, "-m", "pats_cli.main", "ingest", str(raw), str(out), "--jobs", "2",
-            "--shard-hours", str(SHARD_SECONDS / 3600)]
+    return [
+        sys.executable,
+        "-m",
+        "pats_cli.main",
+        "ingest",
+        str(raw),
+        str(out),
+        "--jobs",
+        "2",
+        "--shard-hours",
+        str(SHARD_SECONDS / 3600),
+    ]
 
 
 def _shards(out: Path) -> dict[str, bytes]:
@@ -101,8 +112,11 @@ def test_kill_9_of_a_worker_stops_the_run_with_a_message_and_a_rerun_completes(r
     except subprocess.TimeoutExpired:
         proc.kill()
         pytest.fail("ingest hangs after one of its workers was killed")
-    _clean_failure(subprocess.CompletedProcess([], proc.returncode, stdout, stderr),
-                   "a worker process died", "finished shards are kept, re-run to resume")
+    _clean_failure(
+        subprocess.CompletedProcess([], proc.returncode, stdout, stderr),
+        "a worker process died",
+        "finished shards are kept, re-run to resume",
+    )
     kept = _shards(out)
     assert 2 <= len(kept) < 18 and all(not n.endswith(".partial") for n in kept), "killed too late"
     # complete shards only; the manifest comes at the end of a run
@@ -117,6 +131,7 @@ def _limit_file_size(limit: int):
     def apply() -> None:
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails with EFBIG instead
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
     return apply
 
 
@@ -164,7 +179,9 @@ def test_a_read_only_output_folder_is_a_clean_error(raw, reference, disk, what):
     result = subprocess.run(_cmd(source, out), capture_output=True, text=True)
     try:
         _clean_failure(result, f"Error: {out}: ")
-        assert ("Read-only file system" in result.stderr) if os.geteuid() == 0 else ("Permission denied" in result.stderr)
+        assert (
+            ("Read-only file system" in result.stderr) if os.geteuid() == 0 else ("Permission denied" in result.stderr)
+        )
         assert_valid(out)
     finally:
         if os.geteuid() != 0:
@@ -183,8 +200,7 @@ def _every_read(corpus: Corpus, ids: list[str]) -> dict[str, np.ndarray | str]:
     return out
 
 
-def test_a_reader_during_an_ingest_that_rewrites_the_corpus_reads_true_data_or_a_clear_error(raw, reference,
-                                                                                          tmp_path):
+def test_a_reader_during_an_ingest_that_rewrites_the_corpus_reads_true_data_or_a_clear_error(raw, reference, tmp_path):
     out = tmp_path / "out"
     shutil.copytree(reference, out)
     truth = Corpus(reference)
@@ -197,8 +213,9 @@ def test_a_reader_during_an_ingest_that_rewrites_the_corpus_reads_true_data_or_a
     for name in ("keypoints", "audio", "transcripts"):
         (grown / name).symlink_to(raw / name)
     table = (raw / "intervals.csv").read_text()
-    (grown / "intervals.csv").write_text(table + "".join(f"{r[0]},a0,train,{r[3]},{r[4]},,long.mp4,x\n"
-                                                         for r in _rows("a0", "long", 2, 3.9)))
+    (grown / "intervals.csv").write_text(
+        table + "".join(f"{r[0]},a0,train,{r[3]},{r[4]},,long.mp4,x\n" for r in _rows("a0", "long", 2, 3.9))
+    )
     shutil.copy(raw / "videos.csv", grown / "videos.csv")
     proc = subprocess.Popen(_cmd(grown, out), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     seen = []

@@ -1,4 +1,5 @@
 """`from pats import PATSDataset` loads what a training loop needs and nothing of the ingest stack."""
+
 import json
 import subprocess
 import sys
@@ -50,7 +51,11 @@ def test_setup_cfg_lists_every_package_and_installs_the_command_as_pats_cli():
 
 
 def test_the_installed_command_is_importable_as_pats_cli_outside_the_checkout(tmp_path):
-    out = subprocess.run([sys.executable, "-c", "import pats_cli.main, importlib.util; "
-                          "print(importlib.util.find_spec('cli') is None)"],
-                         capture_output=True, text=True, check=True, cwd=tmp_path)
+    out = subprocess.run(
+        [sys.executable, "-c", "import pats_cli.main, importlib.util; print(importlib.util.find_spec('cli') is None)"],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=tmp_path,
+    )
     assert out.stdout.strip() == "True"

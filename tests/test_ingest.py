@@ -76,6 +76,7 @@ def test_same_input_gives_byte_identical_output_with_any_number_of_jobs(faulty_r
 @pytest.mark.parametrize("kind", ["threads", "processes"])
 def test_an_executor_the_caller_made_gives_the_same_corpus(faulty_raw, faulty_corpus, tmp_path, kind):
     import concurrent.futures as cf
+
     out, _ = faulty_corpus
     pool = cf.ThreadPoolExecutor(2) if kind == "threads" else cf.ProcessPoolExecutor(2)
     with pool:
@@ -86,6 +87,7 @@ def test_an_executor_the_caller_made_gives_the_same_corpus(faulty_raw, faulty_co
 
 def test_an_object_that_is_no_executor_is_refused_before_anything_is_written(faulty_raw, tmp_path):
     from pats.executors import ExecutorError
+
     with pytest.raises(ExecutorError, match="expected 'local', dask://HOST:PORT, a concurrent.futures Executor"):
         ingest(faulty_raw, tmp_path / "out", executor=42)
     assert not (tmp_path / "out").exists()
@@ -94,6 +96,7 @@ def test_an_object_that_is_no_executor_is_refused_before_anything_is_written(fau
 def test_rerun_resumes_and_stale_or_partial_files_are_replaced(faulty_raw, faulty_corpus, tmp_path):
     out, _ = faulty_corpus
     import shutil
+
     copy = tmp_path / "copy"
     shutil.copytree(out, copy)
     shards = sorted((copy / "shards").glob("*.h5"))
@@ -123,15 +126,20 @@ def test_corpus_reader_windows_and_keys(faulty_corpus):
 
 def test_chunk_reads_equal_hdf5_slices_across_chunk_boundaries(faulty_corpus):
     import h5py
+
     out, _ = faulty_corpus
     c = Corpus(out)
     rng = np.random.default_rng(0)
     for iid in c.intervals():
         row = c.row(iid)
         with h5py.File(out / "shards" / row.shard, "r") as f:
-            for key, group in (("pose/data", "pose"), ("audio/log_mel_400", "log_mel_400"),
-                               ("audio/log_mel_512", "log_mel_512"), ("audio/silence", "silence"),
-                               ("text/tokens", "tokens")):
+            for key, group in (
+                ("pose/data", "pose"),
+                ("audio/log_mel_400", "log_mel_400"),
+                ("audio/log_mel_512", "log_mel_512"),
+                ("audio/silence", "silence"),
+                ("text/tokens", "tokens"),
+            ):
                 n = int(row[f"{group}_length"])
                 if n == 0:
                     continue

@@ -1,4 +1,5 @@
 """`--executor dask://HOST:PORT`: a dask.distributed cluster writes the same corpus as a local run."""
+
 import functools
 import os
 import socket

@@ -1,4 +1,5 @@
 """kill -9 in the middle of ingest, then resume: the result equals an uninterrupted run."""
+
 import signal
 import subprocess
 import sys
@@ -22,7 +23,18 @@ def test_kill_during_ingest_then_resume_equals_an_uninterrupted_run(tmp_path):
     ingest(raw, reference, jobs=1, shard_seconds=4.0)
 
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "pats_cli.main", "ingest", str(raw), str(out), "--jobs", "2", "--shard-hours", str(4 / 3600)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "pats_cli.main",
+        "ingest",
+        str(raw),
+        str(out),
+        "--jobs",
+        "2",
+        "--shard-hours",
+        str(4 / 3600),
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 60
     while time.time() < deadline and len(list((out / "shards").glob("*.h5"))) < 3:

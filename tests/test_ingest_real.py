@@ -1,4 +1,5 @@
 """Ingest of real files: OpenPose output, MFA and Gentle speech with word timings."""
+
 import json
 import shutil
 
@@ -28,7 +29,9 @@ def real_corpus(shared_data, tmp_path_factory):
     shutil.copy(shared_data / "speech/mfa/acoustic_corpus.wav", raw / "audio/du_wohn_wo.wav")
     shutil.copy(shared_data / "speech/mfa/acoustic_corpus.TextGrid", raw / "transcripts/du_wohn_wo.TextGrid")
     shutil.copy(shared_data / "speech/gentle/harvard-sentences-list30.mp3", raw / "audio/psl_session.mp3")
-    shutil.copy(shared_data / "speech/gentle/forced-harvard-sentences-list30.json", raw / "transcripts/psl_session.json")
+    shutil.copy(
+        shared_data / "speech/gentle/forced-harvard-sentences-list30.json", raw / "transcripts/psl_session.json"
+    )
     (raw / "intervals.csv").write_text(TABLE)
     (raw / "videos.csv").write_text("video_fn,fps\ndu_wohn_wo.mp4,25\npsl session.mp4,30\n")
     out = tmp_path_factory.mktemp("corpus")
@@ -80,7 +83,7 @@ def test_frames_with_nobody_and_undetected_hands_are_filled(real_corpus):
     before, after = _body(raw, "psl_session", 60, fmt), _body(raw, "psl_session", 62, fmt)
     assert np.isclose(data[k, 0], (before[1, 0] + after[1, 0]) / 2, atol=1e-3)
     # hands are confident only around source frames 64-90 and 231-234
-    hand_seen = conf[:, sk.LHAND_ROOT:52].max(axis=1) > 0
+    hand_seen = conf[:, sk.LHAND_ROOT : 52].max(axis=1) > 0
     frames_seen = 15 + 2 * np.flatnonzero(hand_seen)
     assert hand_seen.any() and ((frames_seen >= 60) & (frames_seen <= 95)).all()
     assert np.isfinite(data).all() and np.abs(data[:, 1:52]).max() < 1280
@@ -120,6 +123,7 @@ def test_words_align_with_the_transcripts(real_corpus, shared_data):
 def test_shards_record_sources_and_checksums(real_corpus):
     _, corpus, _ = real_corpus
     from pats.shards import checksum, read_shard_index
+
     attrs, records = read_shard_index(corpus.path / "shards" / corpus.row("a1").shard)
     assert attrs["schema_version"] == 1 and json.loads(attrs["params"])["audio"]
     rec = next(r for r in records if r["interval_id"] == "a1")

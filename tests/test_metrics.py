@@ -1,4 +1,5 @@
 """Metrics against numbers worked out by hand on tiny arrays, including each compat="mixstage" difference."""
+
 import math
 
 import numpy as np
@@ -22,6 +23,7 @@ def _frame(**joints):
 
 # ------------------------------------------------------------------------------------------------ PCK
 
+
 def test_pck_point_at_threshold_counts_only_under_clean_le():
     gt = _frame(j1=(0, 0), j2=(10, 0))[None, None]  # box over joints 1-2 (and over all 52): size 10
     pred = _frame(j1=(1, 0), j2=(10, 0))[None, None]  # joint 1 exactly at 0.1 * 10 = 1 px
@@ -37,7 +39,8 @@ def test_pck_mixstage_box_spans_all_52_joints_and_is_root_relative():
     pred = _frame(j0=(500, 100), j1=(0, 0), j2=(10, 3))[None, None]  # joint 2 is 3 px off; neck ignored
     assert m.pck(pred, gt, joints=(1, 2)) == pytest.approx({"pck_0.1": 0.5, "pck_0.2": 0.5, "pck": 0.5})
     assert m.pck(pred, gt, joints=(1, 2), compat="mixstage") == pytest.approx(
-        {"pck_0.1": 1.0, "pck_0.2": 1.0, "pck": 1.0})  # thresholds 4 and 8 px
+        {"pck_0.1": 1.0, "pck_0.2": 1.0, "pck": 1.0}
+    )  # thresholds 4 and 8 px
 
 
 def test_pck_default_joints_are_the_48_kept_ones():
@@ -96,7 +99,8 @@ def test_pck_running_average_over_calls_of_varying_size_by_hand():
     assert m.pck(pred, gt, joints=(1, 2), sizes=[1, 3, 2]) == pytest.approx(m.pck(pred, gt, joints=(1, 2)))
     # batch_size is the equal-size shorthand
     assert m.pck(pred, gt, joints=(1, 2), compat="mixstage", batch_size=4) == pytest.approx(
-        m.pck(pred, gt, joints=(1, 2), compat="mixstage", sizes=[4, 2]))
+        m.pck(pred, gt, joints=(1, 2), compat="mixstage", sizes=[4, 2])
+    )
 
 
 def test_pck_rejects_bad_sizes():
@@ -121,8 +125,10 @@ def test_pck_rejects_bad_input():
 
 # -------------------------------------------------------------------------------------------- mode F1
 
+
 def test_mode_f1_by_hand_and_against_sklearn():
     from sklearn.metrics import f1_score
+
     gt, pred = [0, 0, 1, 1], [0, 1, 1, 1]
     # class 0: P 1, R 1/2, F1 2/3; class 1: P 2/3, R 1, F1 0.8; weights 2 and 2.
     assert m.mode_f1(pred, gt) == pytest.approx((2 / 3 + 0.8) / 2)
@@ -173,6 +179,7 @@ def test_mode_f1_compat_restarts_velocity_at_each_call_by_hand():
 
 # ------------------------------------------------------------------------------------ inception score
 
+
 def test_inception_score_by_hand():
     assert m.inception_score(np.eye(4), splits=1) == pytest.approx((4.0, 0.0))
     assert m.inception_score(np.full((6, 3), 1 / 3), splits=2)[0] == pytest.approx(1.0)
@@ -196,6 +203,7 @@ def test_classifier_probs_runs_the_speaker_classifier():
     torch = pytest.importorskip("torch")
     from pats.models.classifier import SpeakerClassifier
     from pats.models.config import ClassifierConfig
+
     torch.manual_seed(0)
     model = SpeakerClassifier(ClassifierConfig(n_speakers=3, widths=(8, 8, 8, 8, 8)))
     x = np.random.default_rng(0).normal(size=(5, 64, 96)).astype(np.float32)
@@ -213,6 +221,7 @@ def test_inception_score_with_a_float64_classifier_matches_float32():
 
     from pats.models.classifier import SpeakerClassifier
     from pats.models.config import ClassifierConfig
+
     torch.manual_seed(0)
     model = SpeakerClassifier(ClassifierConfig(n_speakers=3, widths=(8, 8, 8, 8, 8)))
     x = np.random.default_rng(1).normal(size=(6, 64, 96))
@@ -230,6 +239,7 @@ def test_inception_score_with_a_float64_classifier_matches_float32():
 
 
 # ------------------------------------------------------------------------------ FID, L1, diversity
+
 
 def test_fid_by_hand():
     # 1-d: means 3 and 1, unbiased variances 8 and 2: (3-1)^2 + 8 + 2 - 2 sqrt(16) = 6.
@@ -264,6 +274,7 @@ def test_diversity_by_hand():
 
 
 # ------------------------------------------------------------------------------ bootstrap, seeds
+
 
 def test_paired_bootstrap_identical_and_different():
     rng = np.random.default_rng(1)
@@ -309,8 +320,10 @@ def test_pck_frames_averages_to_the_pooled_pck_and_scores_each_frame():
 
 # ------------------------------------------------------------------- macro F1, F1 and diversity by group
 
+
 def test_mode_f1_macro_by_hand_and_against_sklearn():
     from sklearn.metrics import f1_score
+
     gt, pred = [0, 0, 0, 1], [0, 0, 1, 1]
     # class 0: P 1, R 2/3, F1 0.8; class 1: P 1/2, R 1, F1 2/3; supports 3 and 1.
     assert m.mode_f1(pred, gt, average="macro") == pytest.approx((0.8 + 2 / 3) / 2)
@@ -369,12 +382,14 @@ def test_diversity_within_held_pose_is_zero_and_by_hand():
     assert m.diversity_within(pose, ["A", "A", "B"]) == pytest.approx((8 / (4 * 96) + 0) / 2)
     assert m.diversity_within(pose, np.repeat(["A", "A", "B"], 2)) == pytest.approx(8 / (4 * 96) / 2)
     assert m.diversity_within(pose, ["A", "A", "A"]) == pytest.approx(
-        m.diversity(pose))  # one group: the pooled diversity about the group's own mean
+        m.diversity(pose)
+    )  # one group: the pooled diversity about the group's own mean
     with pytest.raises(ValueError):
         m.diversity_within(pose, ["A", "B"])
 
 
 # ----------------------------------------------------------------------------------- motion features
+
 
 def test_motion_features_by_hand_and_zero_for_a_held_window():
     x = np.zeros((2, 3, 5))
@@ -393,6 +408,7 @@ def test_motion_features_by_hand_and_zero_for_a_held_window():
 
 
 # ------------------------------------------------------------------------------------- stroke timing
+
 
 def _wrist_window(centres, T=40, amp=50.0, joint=sk.RWRIST):
     """(T, 104) with one joint's x a sum of tanh steps centred at ``centres``: its speed peaks there."""
@@ -457,6 +473,7 @@ def test_timing_f1_of_the_gt_strokes_with_themselves():
 
 # ------------------------------------------------------------------------------ onsets, beat consistency
 
+
 def test_audio_onsets_by_hand():
     spec = np.full((40, 16), -10.0)
     spec[10] += 5.0  # a click: flux up at 10 (its fall at 11 is rectified away)
@@ -481,7 +498,8 @@ def test_beat_consistency_known_answers():
     assert m.beat_consistency([10], [13], sigma=0.2) == pytest.approx(math.exp(-0.5))
     # Each motion beat scores against its nearest audio beat; the mean pools over all motion beats.
     assert m.beat_consistency([[2, 10], [7]], [[2], [8]], fps=10.0, sigma=0.1) == pytest.approx(
-        (1 + math.exp(-32) + math.exp(-0.5)) / 3)
+        (1 + math.exp(-32) + math.exp(-0.5)) / 3
+    )
     # Audio in another window does not count; a window without audio beats scores 0 per motion beat.
     assert m.beat_consistency([[5], [5]], [[], [5]]) == pytest.approx(0.5)
     # Windows without motion beats contribute nothing; no motion beats at all: undefined.
@@ -499,7 +517,7 @@ def test_beat_consistency_known_answers():
 def test_beat_consistency_of_a_held_pose_is_nan_and_of_strokes_on_onsets_is_one():
     spec = np.full((40, 16), -10.0)
     for c in (10, 25):
-        spec[c:c + 3] += 5.0
+        spec[c : c + 3] += 5.0
     onsets = m.audio_onsets(spec)
     strokes = m.velocity_peaks(_wrist_window([10, 25]))
     assert onsets.tolist() == [10, 25] and m.beat_consistency(strokes, [onsets]) == 1.0
@@ -508,6 +526,7 @@ def test_beat_consistency_of_a_held_pose_is_nan_and_of_strokes_on_onsets_is_one(
 
 
 # --------------------------------------------------------------- expressiveness (spatial, energy, power)
+
 
 def _everywhere(x, y):
     """One (104,) frame with every joint at (x, y); the neck, nose and eyes are there too but never count."""
@@ -532,8 +551,15 @@ def test_expressiveness_by_hand():
     # Velocities: gt (-3, -4), (0, 0) -> speeds 5, 0; pred (6, 8), (-6, -8) -> 10, 10: energy = sqrt(125 / 2).
     # Accelerations: gt (3, 4) -> 5; pred (-12, -16) -> 20: power = 15.
     out = m.expressiveness(pred, gt, mean)
-    assert out == pytest.approx({"spatialNorm": math.sqrt(5), "spatial": math.sqrt(125 / 3),
-                                 "spatial_gt": math.sqrt(25 / 3), "energy": math.sqrt(62.5), "power": 15.0})
+    assert out == pytest.approx(
+        {
+            "spatialNorm": math.sqrt(5),
+            "spatial": math.sqrt(125 / 3),
+            "spatial_gt": math.sqrt(25 / 3),
+            "energy": math.sqrt(62.5),
+            "power": 15.0,
+        }
+    )
     assert m.spatial(pred, gt, mean) == pytest.approx(math.sqrt(125 / 3))
     assert m.spatial_norm(pred, gt, mean) == m.spatialNorm(pred, gt, mean) == pytest.approx(math.sqrt(5))
     assert m.energy(pred, gt) == pytest.approx(math.sqrt(62.5)) and m.power(pred, gt) == pytest.approx(15.0)
@@ -580,8 +606,15 @@ def test_expressiveness_calls_and_windows_by_hand():
     # gt speeds 5, 0, 0, pred 0, 10, 10 -> energy = sqrt((25 + 100 + 100) / 3) = sqrt(75);
     # accelerations gt (3, 4), 0 -> 5, 0; pred (6, 8), (-12, -16) -> 10, 20: power = sqrt((25 + 400) / 2).
     one = m.expressiveness(pred, gt, zero, compat="mixstage")
-    assert one == pytest.approx({"spatialNorm": math.sqrt(5), "spatial": math.sqrt(31.25), "spatial_gt": 2.5,
-                                 "energy": math.sqrt(75), "power": math.sqrt(212.5)})
+    assert one == pytest.approx(
+        {
+            "spatialNorm": math.sqrt(5),
+            "spatial": math.sqrt(31.25),
+            "spatial_gt": 2.5,
+            "energy": math.sqrt(75),
+            "power": math.sqrt(212.5),
+        }
+    )
     # Official, one call per window: per-call RMS, then their frame-weighted mean.
     # spatial: call 1 sqrt(25 / 2), call 2 sqrt(100 / 2) = 2 sqrt(12.5), 2 frames each -> 1.5 sqrt(12.5);
     # spatial_gt: sqrt(12.5) and 0 -> 0.5 sqrt(12.5); spatialNorm = 3 (pooled: sqrt(5) = 2.24);
@@ -619,8 +652,8 @@ def test_expressiveness_invariants():
     speed = np.sqrt((np.diff(xy, axis=1) ** 2).sum(2)).mean(-1)
     acc = np.sqrt((np.diff(xy, 2, axis=1) ** 2).sum(2)).mean(-1)
     for pose in (at_mean, np.broadcast_to(gt[0, 0], gt.shape)):
-        assert m.energy(pose, gt) == pytest.approx(np.sqrt((speed ** 2).mean()))
-        assert m.power(pose, gt) == pytest.approx(np.sqrt((acc ** 2).mean()))
+        assert m.energy(pose, gt) == pytest.approx(np.sqrt((speed**2).mean()))
+        assert m.power(pose, gt) == pytest.approx(np.sqrt((acc**2).mean()))
     # Held output and held GT: nothing moves.
     assert m.energy(at_mean, at_mean) == 0.0 and m.power(at_mean, at_mean) == 0.0
     # A GT at the mean pose throughout: spatialNorm is undefined (nan), 1000 in the official code.
@@ -635,6 +668,7 @@ def test_expressiveness_invariants():
 
 
 # ------------------------------------------------------------------------------------------------- W1
+
 
 def test_w1_velocity_and_acceleration_by_hand():
     # Steps of (0.63, 0.84) have speed 1.05, (1.83, 2.44) speed 3.05 (all joints alike, so the joint mean

@@ -1,5 +1,6 @@
 """Tests for pats.models: shapes, gradients, overfitting, style/audio sensitivity, paper parameter counts,
 checkpoints and seeding. Random tensors of the documented shapes, small batches and tiny widths."""
+
 import json
 
 import pytest
@@ -40,6 +41,7 @@ def test_generate_shapes(name, audio_rows):
 
 def test_blocks_shapes():
     from pats.models import blocks
+
     x = torch.randn(2, 96, 64)
     assert blocks.PatchDiscriminator(96, 8)(x).shape == (2, 12)
     assert blocks.UNet1D(16)(torch.randn(2, 16, 64)).shape == (2, 16, 64)
@@ -65,7 +67,7 @@ def test_classifier_shapes_and_step():
 def test_gradients_reach_every_parameter(name, official):
     m = tiny(name, official=official)
     if official and hasattr(m, "g_steps"):
-        m.g_steps += 10 ** 6  # curriculum over: the audio path (the pose path is tested with official=False)
+        m.g_steps += 10**6  # curriculum over: the audio path (the pose path is tested with official=False)
     b = make_batch()
     m.train_step(b, phase="d")
     assert all(p.grad is not None for p in m.D.parameters())
@@ -74,8 +76,9 @@ def test_gradients_reach_every_parameter(name, official):
         d_zero = [n for n in d_zero if n != "net.4.bias"]
     assert not d_zero
     m.train_step(b, phase="g")
-    g_missing = [n for n, p in m.named_parameters()
-                 if not n.startswith("D.") and (p.grad is None or not p.grad.abs().sum() > 0)]
+    g_missing = [
+        n for n, p in m.named_parameters() if not n.startswith("D.") and (p.grad is None or not p.grad.abs().sum() > 0)
+    ]
     if official and hasattr(m, "g_steps"):  # the curriculum leaves the pose encoder out once it is over
         g_missing = [n for n in g_missing if not n.startswith("pose_enc.")]
     if name == "stage":  # M = 1: phi = softmax of one logit = 1 and L_mix = 0, so H is dead, as in the code
@@ -164,6 +167,7 @@ INFERENCE = ["audio_enc", "unet", "H", "G", "S"]
 
 def test_paper_parameter_counts():
     """Reference 3.10 (inference path, unused modules omitted): matched exactly; tested within 2 %."""
+
     def close(a, b):
         assert abs(a - b) <= 0.02 * b, (a, b)
 
@@ -231,6 +235,7 @@ def test_a_setting_the_model_has_not_is_an_error_naming_its_settings():
 
 def test_every_config_field_default_is_the_documented_one():
     from pats.models.config import CONFIGS
+
     for name, cls in CONFIGS.items():
         c = cls()
         assert c.preset == "paper" and c.scale == 1.0 and c.official is False, name
@@ -299,6 +304,7 @@ def test_mixstage_needs_labels():
 def test_choices_documented():
     from pats.models.choices import SETTINGS
     from pats.models.config import default, settable
+
     for key, c in CHOICES.items():
         assert {"paper", "code", "models"} <= set(c)
         # a setting's default lives in the model's config; fixed behaviour says which the toolkit has
@@ -315,14 +321,16 @@ def test_choices_documented():
 
 def test_gan_lambda_ramp():
     from pats.models.base import gan_lambda
+
     assert gan_lambda("ramp", 301) == 1.0
     assert gan_lambda("ramp", 302) == pytest.approx(1.1)
     assert gan_lambda("ramp", 3011) == pytest.approx(2.0)
-    assert gan_lambda("ramp", 10 ** 6) == 2.0
-    assert gan_lambda("constant", 10 ** 6) == 1.0
+    assert gan_lambda("ramp", 10**6) == 2.0
+    assert gan_lambda("constant", 10**6) == 1.0
 
 
 # ------------------------------------------------------------------------------------------ k-means priors
+
 
 class _Source:
     """The reader interface (manifest + read) over arrays in memory."""
@@ -330,13 +338,27 @@ class _Source:
     def __init__(self, intervals):
         import numpy as np
         import pandas as pd
+
         rows, self.arrays = [], {}
         for n, (iid, spk, pose) in enumerate(intervals):
             T = len(pose)
-            rows.append({"interval_id": iid, "speaker": spk, "video": f"v{n}", "split": "train",
-                         "start": 10.0 * n, "end": 10.0 * n + T / 15, "duration": T / 15, "status": "ok",
-                         "n_frames": T, "pose_length": T, "log_mel_400_length": 0, "log_mel_512_length": 0,
-                         "audio_sr": 44100})
+            rows.append(
+                {
+                    "interval_id": iid,
+                    "speaker": spk,
+                    "video": f"v{n}",
+                    "split": "train",
+                    "start": 10.0 * n,
+                    "end": 10.0 * n + T / 15,
+                    "duration": T / 15,
+                    "status": "ok",
+                    "n_frames": T,
+                    "pose_length": T,
+                    "log_mel_400_length": 0,
+                    "log_mel_512_length": 0,
+                    "audio_sr": 44100,
+                }
+            )
             self.arrays[iid] = {"pose/normalize": pose.astype(np.float32)}
         self.manifest = pd.DataFrame(rows)
 
@@ -348,6 +370,7 @@ def test_kmeans_priors_cached(tmp_path, monkeypatch):
     import numpy as np
 
     from pats.models import priors
+
     rng = np.random.default_rng(0)
     # two speakers, each holding still in one of two far-apart poses: 2 clusters must separate them
     ivs = [("a0", "a", rng.normal(0, 1, (300, 104)) + 50), ("b0", "b", rng.normal(0, 1, (300, 104)) - 50)]
@@ -356,6 +379,7 @@ def test_kmeans_priors_cached(tmp_path, monkeypatch):
     f = tmp_path / "kmeans" / "a_b.h5"
     assert f.is_file()
     import h5py
+
     with h5py.File(f) as h:
         assert h[priors.key(2)].shape == (2, 240)
     # a second call reads the cache (no dataset is built)
@@ -374,6 +398,7 @@ def test_priors_features_and_model_hook():
     import numpy as np
 
     from pats.models import priors
+
     pose = np.zeros((1, 3, 96))
     pose[0, 1, 0] = 3.0
     pose[0, 1, 48] = 4.0
@@ -450,13 +475,21 @@ def test_trains_on_a_patsdataset_batch(audio):
 
     from pats.dataset import PATSDataset
     from pats.models import priors
+
     rng = np.random.default_rng(0)
     src = _Source([("a0", "a", rng.normal(0, 1, (200, 104))), ("b0", "b", rng.normal(0, 1, (200, 104)))])
     for iid in src.arrays:
         src.arrays[iid]["audio/log_mel_400"] = rng.normal(0, 1, (1400, 64)).astype(np.float32)
     src.manifest["log_mel_400_length"] = 1400
-    ds = PATSDataset(src, ["a", "b"], modalities=("pose/normalize", "audio/log_mel_400"), window=64, hop=16,
-                     drop_joints="mixstage", audio=audio)
+    ds = PATSDataset(
+        src,
+        ["a", "b"],
+        modalities=("pose/normalize", "audio/log_mel_400"),
+        window=64,
+        hop=16,
+        drop_joints="mixstage",
+        audio=audio,
+    )
     b = next(iter(DataLoader(ds, batch_size=4, shuffle=True)))
     assert b["pose/normalize"].shape == (4, 64, 96)
     pr = priors.Priors(rng.normal(size=(8, 240)))
@@ -472,6 +505,7 @@ def test_released_kmeans_priors_give_the_official_mode_labels(shared_data):
 
     from pats import metrics as pmet
     from pats.models import priors
+
     files = sorted((shared_data / "pats" / "kmeans").glob("*.h5"))
     assert files
     with h5py.File(shared_data / "pats/processed/noah/cmu0000033570.h5", "r") as h5:
@@ -503,6 +537,7 @@ def test_compute_priors_reads_a_released_cache_for_the_official_features(shared_
     import numpy as np
 
     from pats.models import priors
+
     (tmp_path / "kmeans").mkdir()
     shutil.copy(shared_data / "pats/kmeans/oliver.h5", tmp_path / "kmeans/oliver.h5")
     monkeypatch.setattr("pats.dataset.PATSDataset", None)  # nothing is fitted: the cache answers

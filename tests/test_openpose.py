@@ -18,17 +18,21 @@ def _body(n, seed=0, offset=0.0):
 def _frame(people, version=1.3, suffix="_2d", person_id=True):
     out = []
     for body, left, right in people:
-        p = {f"pose_keypoints{suffix}": body.ravel().tolist(), f"face_keypoints{suffix}": [],
-             f"hand_left_keypoints{suffix}": [] if left is None else left.ravel().tolist(),
-             f"hand_right_keypoints{suffix}": [] if right is None else right.ravel().tolist()}
+        p = {
+            f"pose_keypoints{suffix}": body.ravel().tolist(),
+            f"face_keypoints{suffix}": [],
+            f"hand_left_keypoints{suffix}": [] if left is None else left.ravel().tolist(),
+            f"hand_right_keypoints{suffix}": [] if right is None else right.ravel().tolist(),
+        }
         if person_id:
             p = {"person_id": [-1], **p}
         out.append(p)
     return json.dumps({"version": version, "people": out}).encode()
 
 
-@pytest.mark.parametrize("version,suffix,person_id", [(1.0, "", False), (1.2, "_2d", False), (1.3, "_2d", True),
-                                                      (1.7, "_2d", True)])
+@pytest.mark.parametrize(
+    "version,suffix,person_id", [(1.0, "", False), (1.2, "_2d", False), (1.3, "_2d", True), (1.7, "_2d", True)]
+)
 def test_body25_and_hands_map_to_pats_order(version, suffix, person_id):
     body, left, right = _body(25), _body(21, 1), _body(21, 2)
     kp = op.parse_frame(_frame([(body, left, right)], version, suffix, person_id))
@@ -62,17 +66,24 @@ def test_an_element_of_an_earlier_document_still_alive_costs_no_frame():
     assert op.parse_frame(_frame([(body, None, None)])).shape == (1, 52, 3)  # the fresh parser is reused
 
 
-@pytest.mark.parametrize("data,why", [
-    (b'{"version":1.3,"people":[{"pose_keypoints_2d":[1,2,', "not valid JSON"),
-    (b"\xff\xfe\x00garbage", "not valid JSON"),
-    (b"[1,2,3]", "no 'people'"),
-    (b'{"people": 3}', "not a list"),
-    (b'{"people":[{"pose_keypoints_2d":[1,2,3,4]}]}', "expected 75"),
-    (b'{"people":[{"pose_keypoints_2d":["a",2,3]}]}', "not a flat list of numbers"),
-    (b'{"people":[{"face_keypoints_2d":[]}]}', "no 'pose_keypoints_2d'"),
-    (b'{"people":[{"pose_keypoints_2d":' + json.dumps([0.5] * 75).encode() + b',"hand_left_keypoints_2d":[1,2,3]}]}',
-     "expected 63"),
-])
+@pytest.mark.parametrize(
+    "data,why",
+    [
+        (b'{"version":1.3,"people":[{"pose_keypoints_2d":[1,2,', "not valid JSON"),
+        (b"\xff\xfe\x00garbage", "not valid JSON"),
+        (b"[1,2,3]", "no 'people'"),
+        (b'{"people": 3}', "not a list"),
+        (b'{"people":[{"pose_keypoints_2d":[1,2,3,4]}]}', "expected 75"),
+        (b'{"people":[{"pose_keypoints_2d":["a",2,3]}]}', "not a flat list of numbers"),
+        (b'{"people":[{"face_keypoints_2d":[]}]}', "no 'pose_keypoints_2d'"),
+        (
+            b'{"people":[{"pose_keypoints_2d":'
+            + json.dumps([0.5] * 75).encode()
+            + b',"hand_left_keypoints_2d":[1,2,3]}]}',
+            "expected 63",
+        ),
+    ],
+)
 def test_bad_files_are_rejected_with_the_file_and_the_reason(data, why):
     with pytest.raises(op.OpenPoseError, match=why) as err:
         op.parse_frame(data, "video/frame_000001_keypoints.json")
@@ -164,8 +175,15 @@ def test_colliding_frame_numbers_reject_the_video_in_ingest(tmp_path):
     folder = raw / "keypoints" / "runs"
     for i, f in enumerate(sorted(folder.iterdir())):  # as OpenPose names the frames of run 1
         f.rename(folder / f"{i:012d}_keypoints_1.json")
-    rc.table(raw, [("a", "alice", "train", "0.0", "1.0", "runs"), ("b", "alice", "train", "1.0", "2.0", "runs"),
-                   ("c", "alice", "train", "0.0", "2.0", "clean")], {"runs": 30, "clean": 30})
+    rc.table(
+        raw,
+        [
+            ("a", "alice", "train", "0.0", "1.0", "runs"),
+            ("b", "alice", "train", "1.0", "2.0", "runs"),
+            ("c", "alice", "train", "0.0", "2.0", "clean"),
+        ],
+        {"runs": 30, "clean": 30},
+    )
     out = tmp_path / "out"
     ingest(raw, out, jobs=1, settings=Settings(pattern="*.json"))
     assert_valid(out)

@@ -4,6 +4,7 @@ Real raw corpora and release folders with hostile interval ids, speakers and vid
 rows are rejected with a message naming the table and the row, the good rows are still ingested, and
 no file appears or changes anywhere but in the output folder.
 """
+
 from __future__ import annotations
 
 import csv
@@ -21,8 +22,19 @@ from pats.models.priors import cache_file
 from pats.names import MAX_NAME_BYTES, UnsafeNameError, safe_component, unsafe
 from pats.release import RELEASE_TABLE, ReleaseError, import_release, write_release
 
-HOSTILE = ["../../evil", "..", "../x", "a/b", "a\\b", "a\x00b", "C:evil", "x" * (MAX_NAME_BYTES + 1), "tab\there",
-           "..hidden", "é" * 101]  # the last: 101 characters, but 202 bytes of UTF-8
+HOSTILE = [
+    "../../evil",
+    "..",
+    "../x",
+    "a/b",
+    "a\\b",
+    "a\x00b",
+    "C:evil",
+    "x" * (MAX_NAME_BYTES + 1),
+    "tab\there",
+    "..hidden",
+    "é" * 101,
+]  # the last: 101 characters, but 202 bytes of UTF-8
 GOOD = ["cmu0000033570", "lec_cosmic|mirror", "a b", "ünïcødé-Ω", "x" * MAX_NAME_BYTES, ".dotfile", "12:30"]
 
 
@@ -97,7 +109,7 @@ def test_ingest_rejects_hostile_rows_and_keeps_the_good_ones(ingested):
     assert len(m) == len(GOOD) + 3 * len(HOSTILE)  # every row of the table is accounted for
     good = m.iloc[: len(GOOD)]
     assert list(good["interval_id"]) == GOOD and set(good["status"]) == {"ok"}
-    assert set(m.iloc[len(GOOD):]["status"]) == {"rejected"}
+    assert set(m.iloc[len(GOOD) :]["status"]) == {"rejected"}
     rejects = pd.read_csv(ingested / "rejects.csv", keep_default_na=False)
     bad = rejects[rejects["code"] == "unsafe_name"]
     assert sorted(bad["row"]) == list(range(len(GOOD), len(m)))
@@ -122,8 +134,9 @@ def test_export_and_reimport_keep_good_names_inside_their_folders(ingested, work
     # the release table gains hostile rows, with a file where a naive reader would look for each
     table = pd.read_csv(release / RELEASE_TABLE, dtype=str, keep_default_na=False)
     evil = [dict(table.iloc[0], interval_id=name, speaker="spk") for name in HOSTILE if "\x00" not in name]
-    evil += [dict(table.iloc[0], interval_id=f"sp{k}", speaker=name) for k, name in enumerate(HOSTILE)
-             if "\x00" not in name]
+    evil += [
+        dict(table.iloc[0], interval_id=f"sp{k}", speaker=name) for k, name in enumerate(HOSTILE) if "\x00" not in name
+    ]
     pd.concat([table, pd.DataFrame(evil)]).to_csv(release / RELEASE_TABLE, index=False)
     (release / "evil.h5").write_bytes((release / "processed" / GOOD[0] / f"{GOOD[0]}.h5").read_bytes())
     out = tmp_path / "imported"
@@ -148,8 +161,9 @@ def test_export_refuses_a_manifest_with_a_hostile_name_before_writing(ingested, 
     assert snapshot(tmp_path, out) == before and not out.exists()
 
 
-@pytest.mark.parametrize("speakers", [[name] for name in HOSTILE] + [["oliver", *HOSTILE], [f"speaker{i:02d}_long"
-                                                                                            for i in range(25)]])
+@pytest.mark.parametrize(
+    "speakers", [[name] for name in HOSTILE] + [["oliver", *HOSTILE], [f"speaker{i:02d}_long" for i in range(25)]]
+)
 def test_kmeans_cache_of_any_speaker_set_is_one_file_in_the_cache_folder(tmp_path, speakers):
     path = cache_file(tmp_path, speakers)
     assert path.parent == tmp_path / "kmeans" and unsafe(path.name) is None

@@ -1,4 +1,5 @@
 """Missing frame files and times that coincide up to round-off: issue 13."""
+
 import json
 from pathlib import Path
 
@@ -38,8 +39,13 @@ def _person(n: int) -> dict:
     body[6], body[7] = [600, 350, 0.8], [610, 450, 0.8]
     body[15], body[16] = [490, 140, 0.9], [510, 140, 0.9]
     right = np.concatenate([hand, np.full((21, 1), 0.6)], axis=1)
-    return {"person_id": [-1], "pose_keypoints_2d": body.ravel().tolist(), "face_keypoints_2d": [],
-            "hand_left_keypoints_2d": [], "hand_right_keypoints_2d": right.ravel().tolist()}
+    return {
+        "person_id": [-1],
+        "pose_keypoints_2d": body.ravel().tolist(),
+        "face_keypoints_2d": [],
+        "hand_left_keypoints_2d": [],
+        "hand_right_keypoints_2d": right.ravel().tolist(),
+    }
 
 
 def _pose_arrays(root: Path, frames: dict[int, bool], start: float, end: float, fps: float = 30.0) -> dict:
@@ -75,13 +81,16 @@ def test_a_missing_frame_number_is_a_frame_with_nobody(tmp_path):
     assert np.abs(xy[list(sk.RIGHT_HAND)] - halfway).max() > 10
 
 
-@pytest.mark.parametrize("fps, missing, start, end", [
-    (30.0, {10, 20, 21, 22, 33}, 0.2, 1.3),  # pose frames on, between and beside missing frames
-    (30.0, {5, 6}, 0.2, 1.3),  # the margin frame and the first frame of the interval
-    (30.0, {0, 1, 2}, 0.0, 1.0),  # the video's first files
-    (25.0, {9, 10, 11, 30}, 0.3, 1.5),  # pose frames between source frames
-    (29.97, {12, 13, 25}, 0.25, 1.2),
-])
+@pytest.mark.parametrize(
+    "fps, missing, start, end",
+    [
+        (30.0, {10, 20, 21, 22, 33}, 0.2, 1.3),  # pose frames on, between and beside missing frames
+        (30.0, {5, 6}, 0.2, 1.3),  # the margin frame and the first frame of the interval
+        (30.0, {0, 1, 2}, 0.0, 1.0),  # the video's first files
+        (25.0, {9, 10, 11, 30}, 0.3, 1.5),  # pose frames between source frames
+        (29.97, {12, 13, 25}, 0.25, 1.2),
+    ],
+)
 def test_missing_frames_give_the_arrays_of_frames_with_nobody(tmp_path, fps, missing, start, end):
     numbers = range(int(1.6 * fps))
     gap = _pose_arrays(tmp_path / "gap", {n: True for n in numbers if n not in missing}, start, end, fps)

@@ -3,6 +3,7 @@
 Each reader is called through the entry point ingest uses, and must either return a valid result or
 raise its documented error with a message naming the file; any other exception, or a hang, fails.
 """
+
 from __future__ import annotations
 
 import csv
@@ -28,8 +29,13 @@ from pats.rejects import CODES
 from pats.transcripts import TranscriptError, Words, read_words
 
 # Reproducible in CI (derandomize), modest in size: the whole file runs in well under a minute on 2 cores.
-PROPS = settings(max_examples=150, deadline=2000, derandomize=True, database=None,
-                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+PROPS = settings(
+    max_examples=150,
+    deadline=2000,
+    derandomize=True,
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+)
 MORE = settings(PROPS, max_examples=400)  # for a test that draws from several kinds of input
 #: A reader call taking longer than this is a hang, whatever hypothesis's deadline says.
 HANG_SECONDS = 10
@@ -38,8 +44,10 @@ HANG_SECONDS = 10
 @contextmanager
 def no_hang(seconds: int = HANG_SECONDS):
     """Fail, rather than wait for ever, when the body runs longer than `seconds`."""
+
     def alarm(*_):
         raise AssertionError(f"the reader hung (over {seconds} s)")
+
     old = signal.signal(signal.SIGALRM, alarm)
     signal.alarm(seconds)
     try:
@@ -57,17 +65,37 @@ def folder():
 
 # ------------------------------------------------------------------------------------------- strategies
 
-numbers = st.one_of(st.integers(-2**70, 2**70), st.floats(allow_nan=True, allow_infinity=True))
+numbers = st.one_of(st.integers(-(2**70), 2**70), st.floats(allow_nan=True, allow_infinity=True))
 scalars = st.one_of(st.none(), st.booleans(), numbers, st.text(max_size=12))
-json_values = st.recursive(scalars, lambda inner: st.one_of(
-    st.lists(inner, max_size=6), st.dictionaries(st.text(max_size=8), inner, max_size=6)), max_leaves=25)
+json_values = st.recursive(
+    scalars,
+    lambda inner: st.one_of(st.lists(inner, max_size=6), st.dictionaries(st.text(max_size=8), inner, max_size=6)),
+    max_leaves=25,
+)
 # Keys an OpenPose or Gentle file has, so that arbitrary structures reach past the first checks.
-known_keys = st.sampled_from(["people", "pose_keypoints_2d", "pose_keypoints", "hand_left_keypoints_2d",
-                              "hand_right_keypoints_2d", "words", "case", "word", "start", "end", "x"])
-near_json = st.recursive(scalars, lambda inner: st.one_of(
-    st.lists(inner, max_size=6), st.dictionaries(known_keys, inner, max_size=6)), max_leaves=25)
-odd_values = st.one_of(st.sampled_from([math.nan, math.inf, -math.inf, 1e308, -0.0, 2**64, "1.5", None, True,
-                                        [], {}, [1.0]]), json_values)
+known_keys = st.sampled_from(
+    [
+        "people",
+        "pose_keypoints_2d",
+        "pose_keypoints",
+        "hand_left_keypoints_2d",
+        "hand_right_keypoints_2d",
+        "words",
+        "case",
+        "word",
+        "start",
+        "end",
+        "x",
+    ]
+)
+near_json = st.recursive(
+    scalars,
+    lambda inner: st.one_of(st.lists(inner, max_size=6), st.dictionaries(known_keys, inner, max_size=6)),
+    max_leaves=25,
+)
+odd_values = st.one_of(
+    st.sampled_from([math.nan, math.inf, -math.inf, 1e308, -0.0, 2**64, "1.5", None, True, [], {}, [1.0]]), json_values
+)
 
 
 def dumps(doc) -> bytes:
@@ -116,20 +144,40 @@ tg_text = st.text(st.characters(blacklist_categories=("Cs",)), max_size=10)
 @st.composite
 def textgrids(draw) -> bytes:
     """A TextGrid of random tiers in the long or short format, maybe truncated or with a line dropped."""
-    tiers = draw(st.lists(st.tuples(
-        st.sampled_from(["IntervalTier", "TextTier", "Other"]), st.sampled_from(["words", "phones", "", '"q"']),
-        st.lists(st.tuples(tg_numbers, tg_numbers, tg_text), max_size=5)), max_size=3))
+    tiers = draw(
+        st.lists(
+            st.tuples(
+                st.sampled_from(["IntervalTier", "TextTier", "Other"]),
+                st.sampled_from(["words", "phones", "", '"q"']),
+                st.lists(st.tuples(tg_numbers, tg_numbers, tg_text), max_size=5),
+            ),
+            max_size=3,
+        )
+    )
     long = draw(st.booleans())
 
     def line(key: str, value: object) -> str:
         return f"{key} = {value}" if long else str(value)
 
-    lines = ['File type = "ooTextFile"', 'Object class = "TextGrid"', "", line("xmin", 0), line("xmax", 10),
-             "tiers? <exists>" if long else "<exists>", line("size", draw(st.sampled_from([len(tiers), 1, 7, -1]))),
-             "item []:" if long else ""]
+    lines = [
+        'File type = "ooTextFile"',
+        'Object class = "TextGrid"',
+        "",
+        line("xmin", 0),
+        line("xmax", 10),
+        "tiers? <exists>" if long else "<exists>",
+        line("size", draw(st.sampled_from([len(tiers), 1, 7, -1]))),
+        "item []:" if long else "",
+    ]
     for k, (cls, name, items) in enumerate(tiers, 1):
-        lines += [f"item [{k}]:" if long else "", line("class", _q(cls)), line("name", _q(name)),
-                  line("xmin", 0), line("xmax", 10), line("intervals: size" if long else "size", len(items))]
+        lines += [
+            f"item [{k}]:" if long else "",
+            line("class", _q(cls)),
+            line("name", _q(name)),
+            line("xmin", 0),
+            line("xmax", 10),
+            line("intervals: size" if long else "size", len(items)),
+        ]
         for i, (a, b, text) in enumerate(items, 1):
             if cls == "TextTier":
                 lines += [f"points [{i}]:" if long else "", line("number", a), line("mark", _q(text))]
@@ -148,17 +196,24 @@ def gentle_docs(draw) -> bytes:
     """Gentle output with words whose fields are random, near-valid or missing."""
     words = []
     for _ in range(draw(st.integers(0, 5))):
-        w = {"case": draw(st.sampled_from(["success", "not-found-in-audio", 3, None])),
-             "word": draw(st.one_of(st.text(st.characters(blacklist_categories=()), max_size=8), odd_values)),
-             "start": draw(st.one_of(st.floats(0, 50), odd_values)), "end": draw(st.one_of(st.floats(0, 50), odd_values))}
+        w = {
+            "case": draw(st.sampled_from(["success", "not-found-in-audio", 3, None])),
+            "word": draw(st.one_of(st.text(st.characters(blacklist_categories=()), max_size=8), odd_values)),
+            "start": draw(st.one_of(st.floats(0, 50), odd_values)),
+            "end": draw(st.one_of(st.floats(0, 50), odd_values)),
+        }
         for key in draw(st.sets(st.sampled_from(sorted(w)), max_size=2)):
             del w[key]
         words.append(w)
     return dumps(draw(st.sampled_from([{"transcript": "", "words": words}, {"words": words[:1] * 2}, words])))
 
 
-csv_fields = st.one_of(st.text(max_size=10), st.sampled_from(["", " ", "nan", "inf", "1e999", "0", "1.5", "-1", "..",
-                                                                "00:00:01.5", "2019-09-26 00:00:30.5", '"', "\n"]))
+csv_fields = st.one_of(
+    st.text(max_size=10),
+    st.sampled_from(
+        ["", " ", "nan", "inf", "1e999", "0", "1.5", "-1", "..", "00:00:01.5", "2019-09-26 00:00:30.5", '"', "\n"]
+    ),
+)
 
 
 @st.composite
@@ -174,6 +229,7 @@ def csv_texts(draw, columns: list[str]) -> str:
 
 
 # ------------------------------------------------------------------------------------------- checks
+
 
 def check_frame(data: bytes) -> None:
     """parse_frame returns (people, 52, 3) finite float32 or raises OpenPoseError naming the file."""
@@ -225,6 +281,7 @@ def check_table(root: Path, table: bytes, videos: bytes | None = None) -> None:
 
 # ------------------------------------------------------------------------------------------- OpenPose
 
+
 @MORE
 @given(st.one_of(st.binary(max_size=300), st.one_of(json_values, near_json).map(dumps), mutated_frames()))
 @example(b"\xff\xfe\x00garbage")
@@ -249,9 +306,15 @@ def test_openpose_read_frame_of_a_folder_or_missing_file_is_clean(folder):
 
 # ------------------------------------------------------------------------------------------- transcripts
 
+
 @MORE
-@given(st.one_of(st.binary(max_size=300), textgrids(), st.text(max_size=200).map(
-    lambda t: ('File type = "ooTextFile"\nObject class = "TextGrid"\n' + t).encode())))
+@given(
+    st.one_of(
+        st.binary(max_size=300),
+        textgrids(),
+        st.text(max_size=200).map(lambda t: ('File type = "ooTextFile"\nObject class = "TextGrid"\n' + t).encode()),
+    )
+)
 def test_textgrid_any_bytes_or_random_tiers(folder, data):
     check_transcript(folder / "words.TextGrid", data)
 
@@ -271,6 +334,7 @@ def test_word_csv_any_content(folder, data):
 
 # ------------------------------------------------------------------------------------------- interval table
 
+
 @PROPS
 @given(st.binary(max_size=300))
 def test_interval_table_any_bytes(folder, data):
@@ -278,16 +342,27 @@ def test_interval_table_any_bytes(folder, data):
 
 
 @PROPS
-@given(csv_texts(list(COLUMNS) + ["fps"]).map(str.encode), st.none() | csv_texts(["video_fn", "fps", "keypoints",
-                                                                                   "audio", "transcript"]).map(str.encode))
+@given(
+    csv_texts(list(COLUMNS) + ["fps"]).map(str.encode),
+    st.none() | csv_texts(["video_fn", "fps", "keypoints", "audio", "transcript"]).map(str.encode),
+)
 def test_interval_table_random_columns_and_values(folder, table, videos):
     check_table(folder / "raw_csv", table, videos)
 
 
 @PROPS
-@given(st.lists(st.tuples(csv_fields, csv_fields, csv_fields, csv_fields, st.sampled_from(["v1", "v1.mp4", "../v1",
-                                                                                            "", " v1 ", "v 1"])),
-                max_size=6))
+@given(
+    st.lists(
+        st.tuples(
+            csv_fields,
+            csv_fields,
+            csv_fields,
+            csv_fields,
+            st.sampled_from(["v1", "v1.mp4", "../v1", "", " v1 ", "v 1"]),
+        ),
+        max_size=6,
+    )
+)
 def test_interval_table_all_columns_random_rows(folder, rows):
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
@@ -300,6 +375,7 @@ def test_interval_table_all_columns_random_rows(folder, rows):
 def test_ingest_drops_the_files_that_crashed_it_and_keeps_the_rest(tmp_path):
     """The inputs found above, in a real ingest: the frame is dropped, the transcript missing, the interval kept."""
     from pats.ingest import ingest
+
     raw = tmp_path / "raw"
     rc.video(raw, "v1", 2.0, words=False)
     frames = sorted((raw / "keypoints" / "v1").iterdir())

@@ -4,10 +4,17 @@ import rawcorpus as rc
 from pats.raw import RawCorpus, RawCorpusError, parse_time, unsafe, video_key
 
 
-@pytest.mark.parametrize("text,seconds", [
-    ("30.866", 30.866), ("2019-09-26 00:00:30.866666555", 30.866666555), ("00:01:37.130464", 97.130464),
-    ("1:02:03", 3723.0), ("0 days 00:00:05.5", 5.5), (12, 12.0),
-])
+@pytest.mark.parametrize(
+    "text,seconds",
+    [
+        ("30.866", 30.866),
+        ("2019-09-26 00:00:30.866666555", 30.866666555),
+        ("00:01:37.130464", 97.130464),
+        ("1:02:03", 3723.0),
+        ("0 days 00:00:05.5", 5.5),
+        (12, 12.0),
+    ],
+)
 def test_parse_time_reads_seconds_clock_and_pats_timestamps(text, seconds):
     assert parse_time(text) == pytest.approx(seconds, abs=1e-9)
 
@@ -39,8 +46,9 @@ def test_plan_resolves_files_and_frame_rates(tmp_path):
     (tmp_path / "audio" / "v1.mp3").write_bytes(b"")  # wav wins over mp3 for the same stem
     (tmp_path / "audio" / "i2.flac").write_bytes(b"")  # a per-interval file wins over the video's
     (tmp_path / "transcripts" / "i2.TextGrid").write_text("")
-    rc.table(tmp_path, [("i1", "s", "train", "0.5", "1.5", "v1"), ("i2", "s", "dev", "0.5", "1.5", "v2")],
-             {"v1": 29.97})
+    rc.table(
+        tmp_path, [("i1", "s", "train", "0.5", "1.5", "v1"), ("i2", "s", "dev", "0.5", "1.5", "v2")], {"v1": 29.97}
+    )
     tasks, rejects = RawCorpus(tmp_path, fps=24).plan()
     assert not rejects
     t1, t2 = tasks

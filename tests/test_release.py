@@ -1,4 +1,5 @@
 """The released PATS layout: reading a release, importing it into a corpus, exporting it back, safely."""
+
 import json
 import os
 import pickle
@@ -30,8 +31,15 @@ from pats.validate import validate
 
 REAL = "processed/noah/cmu0000033570.h5"
 IID = "cmu0000033570"
-FLOAT_KEYS = ("pose/data", "pose/normalize", "pose/confidence", "audio/log_mel_400", "audio/log_mel_512",
-              "text/bert", "text/w2v")
+FLOAT_KEYS = (
+    "pose/data",
+    "pose/normalize",
+    "pose/confidence",
+    "audio/log_mel_400",
+    "audio/log_mel_512",
+    "text/bert",
+    "text/w2v",
+)
 #: The first and last words of the real interval's text/meta (read with pickletools, not by unpickling).
 FIRST_WORDS = ["it", "feels", "like", "there's", "no", "right", "answer", "when"]
 LAST_WORDS = ["this", "Confederate", "statue", "thing"]
@@ -39,9 +47,16 @@ LAST_WORDS = ["this", "Confederate", "statue", "thing"]
 
 def _main_row(iid, start=60.0, T=109, speaker="noah", dataset="train"):
     end = start + T / 15
-    return {"dataset": dataset, "delta_time": repr(end - start), "end_time": timestamp(end), "interval_id": iid,
-            "speaker": speaker, "start_time": timestamp(start), "video_fn": "noah_video", "video_link":
-            "https://www.youtube.com/watch?v=AAAAAAAAAAA"}
+    return {
+        "dataset": dataset,
+        "delta_time": repr(end - start),
+        "end_time": timestamp(end),
+        "interval_id": iid,
+        "speaker": speaker,
+        "start_time": timestamp(start),
+        "video_fn": "noah_video",
+        "video_link": "https://www.youtube.com/watch?v=AAAAAAAAAAA",
+    }
 
 
 class _Evil:
@@ -80,15 +95,22 @@ def release_dir(shared_data, tmp_path_factory):
         del h5[META]  # text without its word table: the text modality is missing
     marker = root / "pwned"
     _poison_meta(root / "processed/noah/cmu0000033574.h5", pickle.dumps(_Evil(marker)))
-    main = [_main_row(IID), _main_row("cmu0000033571", 100.0, dataset="dev"), _main_row("cmu0000033572", 120.0),
-            _main_row("cmu0000033573", 140.0, dataset="test"), _main_row("cmu0000033574", 160.0)]
+    main = [
+        _main_row(IID),
+        _main_row("cmu0000033571", 100.0, dataset="dev"),
+        _main_row("cmu0000033572", 120.0),
+        _main_row("cmu0000033573", 140.0, dataset="test"),
+        _main_row("cmu0000033574", 160.0),
+    ]
     pd.DataFrame(main, columns=list(RELEASE_COLUMNS)).to_csv(root / "cmu_intervals_df.csv", index=False)
     transforms = real_table.iloc[:3].to_dict("records") + [dict(_main_row(f"{IID}|mirror", speaker="noah|mirror"))]
-    pd.DataFrame(transforms, columns=list(real_table.columns)).to_csv(root / "cmu_intervals_df_transforms.csv",
-                                                                      index=False)
+    pd.DataFrame(transforms, columns=list(real_table.columns)).to_csv(
+        root / "cmu_intervals_df_transforms.csv", index=False
+    )
     with h5py.File(root / "missing_intervals.h5", "w") as h5:
-        h5.create_dataset("intervals", data=np.array(["cmu0000033571", "115309"], dtype=object),
-                          dtype=h5py.special_dtype(vlen=str))
+        h5.create_dataset(
+            "intervals", data=np.array(["cmu0000033571", "115309"], dtype=object), dtype=h5py.special_dtype(vlen=str)
+        )
     return root, marker
 
 
@@ -108,6 +130,7 @@ def exported(imported, tmp_path_factory):
 
 
 # -- text/meta and its pickle -----------------------------------------------------------------------------
+
 
 def test_real_text_meta_is_read_without_pytables(shared_data):
     with h5py.File(shared_data / "pats" / REAL, "r") as h5:
@@ -155,6 +178,7 @@ def test_written_word_pickle_is_what_numpy_itself_reads():
 
 # -- reading a release ------------------------------------------------------------------------------------
 
+
 def test_release_lists_readable_intervals_and_reports_the_others(release_dir):
     root, marker = release_dir
     rel = Release(root)
@@ -176,7 +200,9 @@ def test_release_lists_readable_intervals_and_reports_the_others(release_dir):
     row = rel.row(IID)
     assert row["n_frames"] == 109 and row["pose_length"] == 109 and row["silence_length"] == 108
     assert row["log_mel_400_length"] == 721 and row["words_length"] == 23 and row["bert_length"] == 109
-    assert row["split"] == "train" and row["start"] == pytest.approx(60.0) and row["duration"] == pytest.approx(109 / 15)
+    assert (
+        row["split"] == "train" and row["start"] == pytest.approx(60.0) and row["duration"] == pytest.approx(109 / 15)
+    )
     assert rel.row("cmu0000033572")["missing"] == "text"
     with pytest.raises(ReleaseError, match="has no text"):
         rel.read("cmu0000033572", "text/tokens")
@@ -201,7 +227,7 @@ def test_release_reads_in_the_corpus_layout(release_dir, shared_data):
         out = np.zeros((3, 64, 64), np.float32)  # a batch of windows, cast to the batch's dtype
         rel.read_batch([IID, IID, IID], "audio/log_mel_400", np.array([0, 600, 657]), out)
         for j, s in enumerate((0, 600, 657)):
-            assert np.array_equal(out[j], h5["audio/log_mel_400"][s:s + 64].astype(np.float32))
+            assert np.array_equal(out[j], h5["audio/log_mel_400"][s : s + 64].astype(np.float32))
     words = rel.words(IID)
     assert list(words.columns) == ["word", "start", "end", "start_frame", "end_frame"]
     assert words["word"].tolist()[:8] == FIRST_WORDS and words["end_frame"].iloc[-1] == 109
@@ -226,6 +252,7 @@ def test_unknown_speaker_and_missing_table_are_errors(release_dir, tmp_path):
 
 # -- import -----------------------------------------------------------------------------------------------
 
+
 def test_import_writes_the_corpus_layout(imported):
     out, corpus, summary, calls = imported
     assert summary.rows == 9 and summary.ok == 2 and summary.partial == 2 and summary.rejected == 5
@@ -236,8 +263,12 @@ def test_import_writes_the_corpus_layout(imported):
     m = corpus.manifest
     assert m["row"].tolist() == list(range(9)) and m["interval_id"].tolist()[0] == IID
     rejects = corpus.rejects
-    assert set(rejects["code"]) == {"release_listed_missing", "release_file_missing", "release_key_missing",
-                                    "release_unreadable"}
+    assert set(rejects["code"]) == {
+        "release_listed_missing",
+        "release_file_missing",
+        "release_key_missing",
+        "release_unreadable",
+    }
     assert corpus.intervals() == [IID, "cmu0000033572", "cmu0000033574", f"{IID}|mirror"]
 
 
@@ -256,6 +287,7 @@ def test_imported_corpus_reads_like_the_release(imported, release_dir):
 
 
 # -- export -----------------------------------------------------------------------------------------------
+
 
 def test_export_gives_back_the_released_arrays(exported, shared_data):
     out, summary = exported
@@ -315,8 +347,10 @@ def test_export_honours_the_compatibility_checklist(exported, imported):
 def test_export_of_a_release_keeps_its_float64_values(release_dir, tmp_path, shared_data):
     summary = write_release(release_dir[0], tmp_path, speakers=["noah|mirror"])
     assert summary.intervals == 1 and summary.missing == 0
-    with h5py.File(shared_data / "pats" / REAL, "r") as src, \
-            h5py.File(tmp_path / "processed/noah|mirror/cmu0000033570|mirror.h5", "r") as dst:
+    with (
+        h5py.File(shared_data / "pats" / REAL, "r") as src,
+        h5py.File(tmp_path / "processed/noah|mirror/cmu0000033570|mirror.h5", "r") as dst,
+    ):
         for key in _keys(src):
             if key.startswith(META):
                 continue
@@ -352,8 +386,15 @@ def test_export_of_an_ingested_corpus(tmp_path):
     raw = tmp_path / "raw"
     rc.video(raw, "v1", 4.0)
     rc.video(raw, "v2", 3.0, words=False)
-    rc.table(raw, [("a1", "alice", "train", "0.0", "2.0", "v1"), ("a2", "alice", "dev", "2.0", "4.0", "v1"),
-                   ("b1", "bob", "test", "0.0", "3.0", "v2")], {"v1": 30, "v2": 30})
+    rc.table(
+        raw,
+        [
+            ("a1", "alice", "train", "0.0", "2.0", "v1"),
+            ("a2", "alice", "dev", "2.0", "4.0", "v1"),
+            ("b1", "bob", "test", "0.0", "3.0", "v2"),
+        ],
+        {"v1": 30, "v2": 30},
+    )
     ingest(raw, tmp_path / "corpus", jobs=1)
     assert_valid(tmp_path / "corpus")
     corpus = Corpus(tmp_path / "corpus")
@@ -362,8 +403,11 @@ def test_export_of_an_ingested_corpus(tmp_path):
     assert summary.intervals == 3 and "text/bert" not in summary.keys and META in summary.keys
     assert read_missing(out / "missing_intervals.h5") == ["b1"]  # no words, so no text/meta
     table = pd.read_csv(out / "cmu_intervals_df.csv", dtype=str, keep_default_na=False)
-    assert table["video_fn"].tolist() == ["v1.mp4", "v1.mp4", "v2.mp4"] and table["dataset"].tolist() == \
-        ["train", "dev", "test"]
+    assert table["video_fn"].tolist() == ["v1.mp4", "v1.mp4", "v2.mp4"] and table["dataset"].tolist() == [
+        "train",
+        "dev",
+        "test",
+    ]
     assert table["start_time"].tolist()[1] == "1970-01-01 00:00:02.000000000"
     with h5py.File(out / "processed/alice/a1.h5", "r") as h5:
         T = corpus.row("a1")["n_frames"]
@@ -402,6 +446,7 @@ def test_pandas_reads_the_exported_text_meta_where_pytables_is_installed(exporte
 
 
 # -- lossless by default, float32 on request -------------------------------------------------------------
+
 
 def test_import_keeps_the_released_dtypes_and_float32_halves_the_floats(release_dir, imported, shared_data, tmp_path):
     from click.testing import CliRunner
@@ -447,6 +492,7 @@ def test_a_shard_declares_its_wide_dtypes_and_validate_checks_them(imported, tmp
 
 
 # -- the release folder read directly: the index, the words only when asked for -------------------------
+
 
 def test_a_release_is_opened_again_from_its_index_without_opening_interval_files(release_dir, tmp_path, monkeypatch):
     import pats.release.read as pr  # where Release finds the functions patched below
@@ -512,8 +558,9 @@ def test_the_dataset_on_a_release_keeps_float64_unless_asked(release_dir, shared
     with h5py.File(shared_data / "pats" / REAL, "r") as h5:
         want = h5["pose/normalize"][0:64]
     d64 = PATSDataset(release_dir[0], ["noah"], split="train", modalities=("pose/normalize", "audio/silence"))
-    d32 = PATSDataset(release_dir[0], ["noah"], split="train", modalities=("pose/normalize", "audio/silence"),
-                      dtype=torch.float32)
+    d32 = PATSDataset(
+        release_dir[0], ["noah"], split="train", modalities=("pose/normalize", "audio/silence"), dtype=torch.float32
+    )
     a, b = d64[0], d32[0]
     assert a["meta"]["interval_id"] == IID and a["meta"]["idx"] == 0
     assert a["pose/normalize"].dtype == torch.float64 and np.array_equal(a["pose/normalize"].numpy(), want)

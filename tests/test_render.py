@@ -1,4 +1,5 @@
 """`pats.render`: skeleton video frames show a skeleton, videos are H.264 with their audio, and the plots are written."""
+
 from __future__ import annotations
 
 import logging
@@ -73,7 +74,7 @@ def _read_frames(path) -> list[np.ndarray]:
 
 
 def _not_background(img: np.ndarray) -> np.ndarray:
-    return (np.abs(img.astype(np.int16) - np.array(render.BACKGROUND, dtype=np.int16)).max(axis=-1) > 60)
+    return np.abs(img.astype(np.int16) - np.array(render.BACKGROUND, dtype=np.int16)).max(axis=-1) > 60
 
 
 def test_skeleton_frame_draws_the_bones_in_part_colours():
@@ -106,8 +107,9 @@ def test_fit_keeps_aspect_ratio_and_fills_the_canvas():
 
 def test_video_frames_show_a_skeleton_and_the_panels_differ(tmp_path):
     truth, generated = _sequence(0.0), _sequence(np.pi, amplitude=90, raise_left=120)
-    out = render.render_video(tmp_path / "v" / "clip.mp4", {"ground truth": truth, "generated": generated},
-                              fps=15, size=PANEL)
+    out = render.render_video(
+        tmp_path / "v" / "clip.mp4", {"ground truth": truth, "generated": generated}, fps=15, size=PANEL
+    )
     assert out.exists() and out.suffix == ".mp4"
     cap = cv2.VideoCapture(str(out))
     assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == T
@@ -122,12 +124,12 @@ def test_video_frames_show_a_skeleton_and_the_panels_differ(tmp_path):
     right = slice(PANEL[1] + 2, 2 * PANEL[1] + 2)
     fitted = render.fit(np.stack([pose.from_pats(truth), pose.from_pats(generated)]), size=PANEL)
     for t, frame in enumerate(frames):
-        body = frame[title: title + PANEL[0]]
+        body = frame[title : title + PANEL[0]]
         for panel in (left, right):
             assert _not_background(body[:, panel]).sum() > 300  # a skeleton, not a blank panel
         # the pixel at the middle of the left upper arm of the ground truth is drawn (blue)
         x, y = np.round((fitted[0, t, sk.LELBOW] + fitted[0, t, sk.LSHOULDER]) / 2).astype(int)
-        patch = body[y - 1: y + 2, x - 1: x + 2].reshape(-1, 3).astype(int)
+        patch = body[y - 1 : y + 2, x - 1 : x + 2].reshape(-1, 3).astype(int)
         assert (patch[:, 0] - patch[:, 2]).max() > 80
         # the decoded frame is close to the frame that was drawn (lossy codec)
         assert np.abs(frame.astype(int) - expected[t].astype(int)).mean() < 6
@@ -159,8 +161,11 @@ def _probe(path) -> dict:
     text = _ffmpeg("-i", str(path)).stderr.decode()
     h, m, s = re.search(r"Duration: (\d+):(\d+):([\d.]+)", text).groups()
     streams = re.findall(r"Stream #\d+:\d+.*?: (Video|Audio): (.*)", text)
-    return {"duration": int(h) * 3600 + int(m) * 60 + float(s),
-            "video": [d for kind, d in streams if kind == "Video"], "audio": [d for kind, d in streams if kind == "Audio"]}
+    return {
+        "duration": int(h) * 3600 + int(m) * 60 + float(s),
+        "video": [d for kind, d in streams if kind == "Video"],
+        "audio": [d for kind, d in streams if kind == "Audio"],
+    }
 
 
 def _decoded_frames(path, width: int, height: int) -> np.ndarray:
@@ -180,9 +185,9 @@ def _top_boxes(path) -> list[str]:
     """The types of the top-level MP4 boxes, in file order."""
     data, out, i = Path(path).read_bytes(), [], 0
     while i + 8 <= len(data):
-        size, kind = int.from_bytes(data[i: i + 4], "big"), data[i + 4: i + 8].decode("latin-1")
+        size, kind = int.from_bytes(data[i : i + 4], "big"), data[i + 4 : i + 8].decode("latin-1")
         if size == 1:
-            size = int.from_bytes(data[i + 8: i + 16], "big")
+            size = int.from_bytes(data[i + 8 : i + 16], "big")
         out.append(kind)
         if size < 8:
             break
@@ -193,10 +198,10 @@ def _top_boxes(path) -> list[str]:
 def _best_lag(x: np.ndarray, y: np.ndarray, max_lag: int) -> tuple[int, float]:
     """The shift of y against x (samples) where their normalised correlation peaks, and the peak."""
     n = min(len(x), len(y)) - 2 * max_lag
-    a = x[max_lag: max_lag + n]
+    a = x[max_lag : max_lag + n]
     best = (0, -1.0)
     for lag in range(-max_lag, max_lag + 1):
-        b = y[max_lag + lag: max_lag + lag + n]
+        b = y[max_lag + lag : max_lag + lag + n]
         r = float(np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b) + 1e-12))
         best = max(best, (lag, r), key=lambda v: v[1])
     return best
@@ -211,8 +216,11 @@ def ingested(tmp_path_factory):
     rc.video(raw, "v1", 4.0)
     rc.video(raw, "deaf", 2.0, words=False)
     (raw / "audio" / "deaf.wav").unlink()
-    rc.table(raw, [("i1", "oliver", "test", "1.0", "3.5", "v1"), ("i2", "seth", "test", "0.0", "2.0", "deaf")],
-             {"v1": 30.0, "deaf": 30.0})
+    rc.table(
+        raw,
+        [("i1", "oliver", "test", "1.0", "3.5", "v1"), ("i2", "seth", "test", "0.0", "2.0", "deaf")],
+        {"v1": 30.0, "deaf": 30.0},
+    )
     ingest(raw, root / "corpus", jobs=1)
     return raw, Corpus(root / "corpus")
 
@@ -222,11 +230,17 @@ def test_render_video_is_h264_faststart_with_the_interval_audio_in_sync(ingested
     source = render.audio_source(corpus, "i1", raw)
     assert source == (raw / "audio" / "v1.wav", 1.0)  # a per-video file: the interval starts 1 s into it
     first = 8  # the window starts at frame 8 of the interval
-    pose_px = corpus.read("i1", "pose/data")[first: first + T]
+    pose_px = corpus.read("i1", "pose/data")[first : first + T]
     out_dir = tmp_path / "v"
-    out = render.render_video(out_dir / "i1.mp4", {"ground truth": pose_px, "generated": pose_px[::-1]},
-                              fps=FPS, size=PANEL, audio=source[0], audio_offset=source[1] + first / FPS,
-                              speaker="oliver")
+    out = render.render_video(
+        out_dir / "i1.mp4",
+        {"ground truth": pose_px, "generated": pose_px[::-1]},
+        fps=FPS,
+        size=PANEL,
+        audio=source[0],
+        audio_offset=source[1] + first / FPS,
+        speaker="oliver",
+    )
     assert [p.name for p in out_dir.iterdir()] == ["i1.mp4"]  # no temporary left
     info = _probe(out)
     assert len(info["video"]) == 1 and info["video"][0].startswith("h264") and "yuv420p" in info["video"][0]
@@ -235,8 +249,9 @@ def test_render_video_is_h264_faststart_with_the_interval_audio_in_sync(ingested
     assert abs(info["duration"] - T / FPS) < 0.05
     boxes = _top_boxes(out)
     assert boxes.index("moov") < boxes.index("mdat")  # +faststart: a browser can start before the end
-    expected = list(render.video_frames({"ground truth": pose_px, "generated": pose_px[::-1]}, size=PANEL,
-                                        speaker="oliver"))
+    expected = list(
+        render.video_frames({"ground truth": pose_px, "generated": pose_px[::-1]}, size=PANEL, speaker="oliver")
+    )
     h, w = expected[0].shape[:2]
     frames = _decoded_frames(out, w, h)
     assert len(frames) == T and len(_read_frames(out)) == T
@@ -246,13 +261,13 @@ def test_render_video_is_h264_faststart_with_the_interval_audio_in_sync(ingested
     wav, file_sr = sf.read(raw / "audio" / "v1.wav", dtype="float32")
     assert file_sr == sr
     start = round((1.0 + first / FPS) * sr)
-    truth = wav[start: start + round(T / FPS * sr)]
+    truth = wav[start : start + round(T / FPS * sr)]
     heard = _decoded_audio(out, sr)[:, 0]
     assert abs(len(heard) - len(truth)) < 0.03 * sr
-    assert np.sqrt(np.mean(heard ** 2)) > 0.02  # the source is not silent, nor is the video
+    assert np.sqrt(np.mean(heard**2)) > 0.02  # the source is not silent, nor is the video
     lag, r = _best_lag(truth, heard, max_lag=400)
     assert abs(lag) <= 16 and r > 0.9, (lag, r)  # within 1 ms
-    wrong = wav[round(1.0 * sr): round(1.0 * sr) + len(truth)]  # the interval start, not the window's
+    wrong = wav[round(1.0 * sr) : round(1.0 * sr) + len(truth)]  # the interval start, not the window's
     assert _best_lag(wrong, heard, max_lag=400)[1] < 0.5
 
 
@@ -268,14 +283,15 @@ def test_render_video_from_samples_pads_short_audio_and_keeps_channels(tmp_path)
     sr = 22050
     rng = np.random.default_rng(0)
     noise = (0.2 * rng.standard_normal((sr // 2, 2))).astype(np.float32)  # 0.5 s, stereo; the clip is 1.33 s
-    out = render.render_video(tmp_path / "s.mp4", {"generated": _sequence()}, fps=FPS, size=PANEL,
-                              audio=noise, sample_rate=sr)
+    out = render.render_video(
+        tmp_path / "s.mp4", {"generated": _sequence()}, fps=FPS, size=PANEL, audio=noise, sample_rate=sr
+    )
     info = _probe(out)
     assert len(info["audio"]) == 1 and "stereo" in info["audio"][0]
     assert abs(info["duration"] - T / FPS) < 0.05
     heard = _decoded_audio(out, sr, channels=2)
     assert abs(len(heard) / sr - T / FPS) < 0.03
-    rms = lambda a, b: float(np.sqrt(np.mean(heard[round(a * sr): round(b * sr)] ** 2)))  # noqa: E731
+    rms = lambda a, b: float(np.sqrt(np.mean(heard[round(a * sr) : round(b * sr)] ** 2)))  # noqa: E731
     assert rms(0.05, 0.45) > 0.1 and rms(0.6, 1.3) < 0.005  # the noise, then the padding's silence
     with pytest.raises(ValueError, match="sample_rate"):
         render.render_video(tmp_path / "x.mp4", {"generated": _sequence()}, size=PANEL, audio=noise)
@@ -305,7 +321,7 @@ def test_the_legend_names_every_bone_colour_and_the_speaker_is_written(tmp_path)
     frames = {name: next(render.video_frames(panels, size=PANEL, speaker=name)) for name in ("oliver", "seth")}
     bare = next(render.video_frames(panels, size=PANEL, speaker=None, legend=False))
     assert bare.shape[0] < frames["oliver"].shape[0]  # no legend: no strip under the panels
-    footer = frames["oliver"][below + 1:]
+    footer = frames["oliver"][below + 1 :]
     for part, colour in render.PART_COLORS.items():
         assert (footer == colour).all(axis=-1).sum() >= 100, part  # a swatch of each colour
     # the speaker's name is drawn: the strips of two speakers differ, in dark text pixels
@@ -316,11 +332,11 @@ def test_the_legend_names_every_bone_colour_and_the_speaker_is_written(tmp_path)
     narrow = next(render.video_frames({"generated": _sequence()}, size=PANEL, speaker="oliver"))
     assert narrow.shape[0] > frames["oliver"].shape[0]
     for colour in render.PART_COLORS.values():
-        assert (narrow[below + 1:] == colour).all(axis=-1).sum() >= 100
+        assert (narrow[below + 1 :] == colour).all(axis=-1).sum() >= 100
     # and it survives the encoder: the swatches are there in the decoded video
     out = render.render_video(tmp_path / "l.mp4", panels, size=PANEL, speaker="oliver")
     h, w = frames["oliver"].shape[:2]
-    decoded = _decoded_frames(out, w, h)[0][below + 1:]
+    decoded = _decoded_frames(out, w, h)[0][below + 1 :]
     for part, colour in render.PART_COLORS.items():
         assert (np.abs(decoded.astype(int) - colour).max(axis=-1) <= 30).sum() >= 60, part
     assert _not_background(decoded[:, :60]).sum() > 30  # "speaker: oliver" at the left
@@ -329,8 +345,11 @@ def test_the_legend_names_every_bone_colour_and_the_speaker_is_written(tmp_path)
 @pytest.mark.parametrize("reads", [True, False])
 def test_a_failing_ffmpeg_raises_naming_the_file_and_its_last_line(tmp_path, monkeypatch, reads):
     fake = tmp_path / "ffmpeg"
-    fake.write_text("#!/bin/sh\n" + ("head -c 10000 > /dev/null\n" if reads else "")
-                    + "echo 'first line' >&2\necho \"Unknown encoder 'libx264'\" >&2\nexit 1\n")
+    fake.write_text(
+        "#!/bin/sh\n"
+        + ("head -c 10000 > /dev/null\n" if reads else "")
+        + "echo 'first line' >&2\necho \"Unknown encoder 'libx264'\" >&2\nexit 1\n"
+    )
     fake.chmod(0o755)
     monkeypatch.setenv("IMAGEIO_FFMPEG_EXE", str(fake))
     out_dir = tmp_path / "out"
@@ -396,8 +415,10 @@ def test_tsne_plot_writes_a_scatter_with_a_legend(tmp_path):
 
 def test_loss_curves_draw_one_polyline_per_curve(tmp_path):
     steps = np.arange(0, 1000, 10)
-    curves = {"train": list(zip(steps, 2.0 * np.exp(-steps / 300) + 0.1)),
-              "dev": list(zip(steps[::5], 2.2 * np.exp(-steps[::5] / 350) + 0.2))}
+    curves = {
+        "train": list(zip(steps, 2.0 * np.exp(-steps / 300) + 0.1)),
+        "dev": list(zip(steps[::5], 2.2 * np.exp(-steps[::5] / 350) + 0.2)),
+    }
     out = render.loss_curves(tmp_path / "c" / "loss.png", curves, size=(360, 540))
     img = _assert_picture(out, (360, 540))
     for colour in render.palette(2):
@@ -409,40 +430,67 @@ def test_loss_curves_draw_one_polyline_per_curve(tmp_path):
 
 def test_markdown_html_makes_the_tables_lists_and_paragraphs_of_a_table_file():
     from pats.render import markdown_html
-    text = ("Headline: a < b & **c**.\nsecond line\n\n- one `x`\n- two\n\n| model | PCK |\n|---|---|\n"
-            "| mixstage | **0.27** |\n| mean_pose | 0.26 |\n\n## Part\n")
+
+    text = (
+        "Headline: a < b & **c**.\nsecond line\n\n- one `x`\n- two\n\n| model | PCK |\n|---|---|\n"
+        "| mixstage | **0.27** |\n| mean_pose | 0.26 |\n\n## Part\n"
+    )
     assert markdown_html(text) == (
         "<p>Headline: a &lt; b &amp; <strong>c</strong>. second line</p>\n"
         "<ul><li>one <code>x</code></li><li>two</li></ul>\n"
         "<table><thead><tr><th>model</th><th>PCK</th></tr></thead><tbody>"
         "<tr><td>mixstage</td><td><strong>0.27</strong></td></tr><tr><td>mean_pose</td><td>0.26</td></tr>"
-        "</tbody></table>\n<h3>Part</h3>")
+        "</tbody></table>\n<h3>Part</h3>"
+    )
 
 
 def test_a_report_links_its_media_relatively_and_escapes_its_text(tmp_path):
     from pats.render import write_report
+
     media = [tmp_path / "render" / "window0_a.mp4", tmp_path / "render" / "tsne.png", tmp_path / "render" / "x.txt"]
-    page = write_report(tmp_path / "render" / "report.html", "run <1>", {"speakers": "a & b"}, "| m |\n|---|\n| 1 |",
-                        media).read_text(encoding="utf-8")
+    page = write_report(
+        tmp_path / "render" / "report.html", "run <1>", {"speakers": "a & b"}, "| m |\n|---|\n| 1 |", media
+    ).read_text(encoding="utf-8")
     assert '<video controls preload="metadata" src="window0_a.mp4">' in page and '<img src="tsne.png"' in page
     assert "x.txt" not in page  # neither a picture nor a video
     assert "<title>run &lt;1&gt;</title>" in page and "<td>a &amp; b</td>" in page
     assert not list((tmp_path / "render").glob(".*partial"))
 
 
-@pytest.mark.skipif(shutil.which("chromium") is None,
-                    reason="no headless Chromium (Debian's chromium package) to open the report in")
+@pytest.mark.skipif(
+    shutil.which("chromium") is None, reason="no headless Chromium (Debian's chromium package) to open the report in"
+)
 def test_the_report_renders_its_tables_and_a_video_frame_in_headless_chromium(tmp_path):
     from pats.render import PART_COLORS, render_video, write_report
+
     pose = _sequence()
-    video = render_video(tmp_path / "window0_a.mp4", {"ground truth": pose, "model": pose[::-1]}, speaker="a",
-                         poster=True)
-    report = write_report(tmp_path / "report.html", "run", {"model": "mixstage"},
-                          "| model | PCK |\n|---|---|\n| mixstage | 0.27 |\n| mean_pose | 0.26 |", [video])
+    video = render_video(
+        tmp_path / "window0_a.mp4", {"ground truth": pose, "model": pose[::-1]}, speaker="a", poster=True
+    )
+    report = write_report(
+        tmp_path / "report.html",
+        "run",
+        {"model": "mixstage"},
+        "| model | PCK |\n|---|---|\n| mixstage | 0.27 |\n| mean_pose | 0.26 |",
+        [video],
+    )
     shot = tmp_path / "shot.png"
-    subprocess.run(["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
-                    "--window-size=900,1000", "--virtual-time-budget=5000", f"--screenshot={shot}",
-                    report.as_uri()], capture_output=True, timeout=120, check=True)
+    subprocess.run(
+        [
+            "chromium",
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--hide-scrollbars",
+            "--window-size=900,1000",
+            "--virtual-time-budget=5000",
+            f"--screenshot={shot}",
+            report.as_uri(),
+        ],
+        capture_output=True,
+        timeout=120,
+        check=True,
+    )
     img = cv2.imread(str(shot))
     assert img is not None and img.shape[:2] == (1000, 900)
     top = img[:300]  # the title, the facts and the results table: dark text on white

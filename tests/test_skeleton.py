@@ -5,8 +5,18 @@ from pats import skeleton as sk
 
 def test_joint_table_matches_pats_order():
     assert sk.N_JOINTS == 52 and sk.N_FEATURES == 104
-    assert sk.JOINTS[:10] == ("Neck", "RShoulder", "RElbow", "RWrist", "LShoulder", "LElbow", "LWrist",
-                              "Nose", "REye", "LEye")
+    assert sk.JOINTS[:10] == (
+        "Neck",
+        "RShoulder",
+        "RElbow",
+        "RWrist",
+        "LShoulder",
+        "LElbow",
+        "LWrist",
+        "Nose",
+        "REye",
+        "LEye",
+    )
     assert sk.JOINTS[10] == "LHandRoot" and sk.JOINTS[31] == "RHandRoot"
     assert sk.JOINTS[26] == "LHandRing4" and sk.JOINTS[51] == "RHandLittle4"
 

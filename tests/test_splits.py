@@ -16,8 +16,17 @@ def corpus_dir(tmp_path_factory):
     rows = []
     for v in range(8):
         rc.video(raw, f"v{v}", 6.0, words=False)
-        rows += [(f"i{v}x{k}", f"s{v % 2}", "train" if v < 4 else ("dev" if v < 6 else "test"),
-                  f"{2.0 * k}", f"{2.0 * k + 1.9}", f"v{v}") for k in range(3)]
+        rows += [
+            (
+                f"i{v}x{k}",
+                f"s{v % 2}",
+                "train" if v < 4 else ("dev" if v < 6 else "test"),
+                f"{2.0 * k}",
+                f"{2.0 * k + 1.9}",
+                f"v{v}",
+            )
+            for k in range(3)
+        ]
     rc.table(raw, rows, {f"v{v}": 30 for v in range(8)})
     out = tmp_path_factory.mktemp("corpus")
     ingest(raw, out, jobs=1)

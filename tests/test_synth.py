@@ -1,4 +1,5 @@
 """The synthetic corpus: layout contract with ingest, determinism, ground truth, styles, audio->gesture link, faults."""
+
 from __future__ import annotations
 
 import csv
@@ -50,7 +51,9 @@ def _rows(path: Path) -> list[dict]:
 def corpus(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("synth") / "a"
     calls = []
-    report = synthesize(out, speakers=SPEAKERS, minutes=MINUTES, seed=0, faults=True, progress=lambda d, t: calls.append((d, t)))
+    report = synthesize(
+        out, speakers=SPEAKERS, minutes=MINUTES, seed=0, faults=True, progress=lambda d, t: calls.append((d, t))
+    )
     assert calls and calls[-1][0] == calls[-1][1] == report.n_videos
     assert [d for d, _ in calls] == list(range(1, len(calls) + 1))
     return out
@@ -161,14 +164,20 @@ def test_audio_and_transcripts(corpus, truth):
         assert info.samplerate == style.sample_rate
         assert abs(info.frames / info.samplerate - g.attrs["duration"]) < 0.06
         formats.add(Path(g.attrs["audio"]).suffix)
-        words = [(t.decode() if isinstance(t, bytes) else t, a, b) for t, (a, b) in zip(g["words/text"][()], g["words/times"][()])]
+        words = [
+            (t.decode() if isinstance(t, bytes) else t, a, b)
+            for t, (a, b) in zip(g["words/text"][()], g["words/times"][()])
+        ]
         text = (corpus / g.attrs["transcript"]).read_text()
         if style.transcript_format == "csv":
             got = [(r["Word"], float(r["Start"]), float(r["End"])) for r in csv.DictReader(text.splitlines())]
         elif style.transcript_format == "gentle":
             doc = json.loads(text)
-            assert all(w["case"] == "success" and doc["transcript"][w["startOffset"]:w["endOffset"]].lower() == w["alignedWord"]
-                       for w in doc["words"])
+            assert all(
+                w["case"] == "success"
+                and doc["transcript"][w["startOffset"] : w["endOffset"]].lower() == w["alignedWord"]
+                for w in doc["words"]
+            )
             got = [(w["alignedWord"], w["start"], w["end"]) for w in doc["words"]]
         else:
             assert text.startswith('File type = "ooTextFile"\nObject class = "TextGrid"\n')
@@ -214,9 +223,17 @@ def test_openpose_json_format(corpus, truth):
             n_empty += d["people"] == []
             n_two += len(d["people"]) == 2
             for p in d["people"]:
-                assert list(p) == ["person_id", "pose_keypoints_2d", "face_keypoints_2d", "hand_left_keypoints_2d",
-                                   "hand_right_keypoints_2d", "pose_keypoints_3d", "face_keypoints_3d",
-                                   "hand_left_keypoints_3d", "hand_right_keypoints_3d"]
+                assert list(p) == [
+                    "person_id",
+                    "pose_keypoints_2d",
+                    "face_keypoints_2d",
+                    "hand_left_keypoints_2d",
+                    "hand_right_keypoints_2d",
+                    "pose_keypoints_3d",
+                    "face_keypoints_3d",
+                    "hand_left_keypoints_3d",
+                    "hand_right_keypoints_3d",
+                ]
                 assert len(p["pose_keypoints_2d"]) == 75 and len(p["hand_left_keypoints_2d"]) == 63
                 assert len(p["face_keypoints_2d"]) == (0 if face == "off" else 210)
                 if face == "zeros":
@@ -351,13 +368,18 @@ def test_turned_speakers_shoulders_foreshortened(truth):
     for turned in ("lec_cosmic", "ytch_prof"):
         assert width_ratio(turned) < 0.85
     # and the nose turns with the body: to image left for lec_cosmic, to image right for ytch_prof
-    nose = {s: np.mean([(p[:, sk.NOSE, 0] - p[:, sk.NECK, 0]).mean() for p, _, _ in _speaker_pose(truth, s)])
-            for s in ("lec_cosmic", "ytch_prof")}
+    nose = {
+        s: np.mean([(p[:, sk.NOSE, 0] - p[:, sk.NECK, 0]).mean() for p, _, _ in _speaker_pose(truth, s)])
+        for s in ("lec_cosmic", "ytch_prof")
+    }
     assert nose["lec_cosmic"] < 0 < nose["ytch_prof"]
 
 
 def test_sitting_speakers_sit_lower(truth):
-    neck_y = {s: np.mean([p[:, sk.NECK, 1].mean() for p, _, _ in _speaker_pose(truth, s)]) for s in DEFAULT_SPEAKERS[:SPEAKERS]}
+    neck_y = {
+        s: np.mean([p[:, sk.NECK, 1].mean() for p, _, _ in _speaker_pose(truth, s)])
+        for s in DEFAULT_SPEAKERS[:SPEAKERS]
+    }
     standing = [s for s in neck_y if STYLE_PRESETS[s].posture == "standing"]
     sitting = [s for s in neck_y if STYLE_PRESETS[s].posture == "sitting"]
     assert standing and sitting
@@ -367,7 +389,9 @@ def test_sitting_speakers_sit_lower(truth):
 def test_body_sizes_and_positions_differ(truth):
     sizes = {}
     for s in DEFAULT_SPEAKERS[:SPEAKERS]:
-        sizes[s] = np.mean([np.linalg.norm(p[:, sk.RSHOULDER] - p[:, sk.NECK], axis=1).mean() for p, _, _ in _speaker_pose(truth, s)])
+        sizes[s] = np.mean(
+            [np.linalg.norm(p[:, sk.RSHOULDER] - p[:, sk.NECK], axis=1).mean() for p, _, _ in _speaker_pose(truth, s)]
+        )
     assert all(60 < v < 175 for v in sizes.values())
     assert max(sizes.values()) > 1.5 * min(sizes.values())
 
@@ -458,7 +482,9 @@ def test_faults_table_refers_to_real_rows_and_files(corpus):
     dur = float(rows[int(by_code["words_out_of_range"]["row"])]["delta_time"])
     assert max(float(w["End"]) for w in words) > dur
     frames = os.listdir(corpus / by_code["no_person"]["file"])
-    assert frames and all(json.loads((corpus / by_code["no_person"]["file"] / f).read_text())["people"] == [] for f in frames[:20])
+    assert frames and all(
+        json.loads((corpus / by_code["no_person"]["file"] / f).read_text())["people"] == [] for f in frames[:20]
+    )
 
 
 def test_faults_leave_the_rest_alone(corpus, tmp_path):
@@ -497,7 +523,9 @@ def test_styles_api():
     with pytest.raises(ValueError):
         resolve_styles(2, ["oliver", "oliver"])
     attrs = {(s.primary_arm, s.frequency, s.orientation, s.posture) for s in resolve_styles(8)}
-    for i, values in enumerate((("left", "right", "both"), ("low", "high"), ("left", "frontal", "right"), ("sitting", "standing"))):
+    for i, values in enumerate(
+        (("left", "right", "both"), ("low", "high"), ("left", "frontal", "right"), ("sitting", "standing"))
+    ):
         assert {a[i] for a in attrs} == set(values)
 
 

@@ -1,5 +1,6 @@
 """A generated corpus through ingest: only the requested faults are rejected, and the styles and the
 audio-gesture link are measurable from the ingested arrays alone (issue 3)."""
+
 import json
 
 import numpy as np
@@ -65,6 +66,7 @@ def test_the_primary_arm_moves_more(corpus):
 def _strokes_per_minute(c: Corpus, name: str, joint: int) -> float:
     """Movement bursts a minute: peaks of the smoothed wrist speed standing out by half its 95th percentile."""
     from scipy.signal import find_peaks
+
     poses = _speaker_arrays(c, name, "pose/normalize")
     speeds = [np.convolve(_wrist_speed(p, joint), np.ones(3) / 3, "same") for p in poses]
     prominence = 0.5 * np.percentile(np.concatenate(speeds), 95)

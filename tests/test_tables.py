@@ -1,4 +1,5 @@
 """The paper's grids (pats.suites) and the tables with significance marks (pats.tables), on known answers."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -12,8 +13,10 @@ FOUR = ["corden", "lec_cosmic", "ytch_prof", "oliver"]
 def test_plan_runs_what_the_corpus_has_and_names_what_it_lacks():
     entries, skipped = suites.plan("table1", FOUR)
     assert [e.key for e in entries] == ["spk2", "spk4"]
-    assert skipped == ["table1 '8 speakers' skipped: the corpus has no ellen, noah, lec_evol, maher "
-                       "(it needs corden, lec_cosmic, ytch_prof, oliver, ellen, noah, lec_evol, maher)"]
+    assert skipped == [
+        "table1 '8 speakers' skipped: the corpus has no ellen, noah, lec_evol, maher "
+        "(it needs corden, lec_cosmic, ytch_prof, oliver, ellen, noah, lec_evol, maher)"
+    ]
     entries, skipped = suites.plan("table2", FOUR)
     # the primary-arm pair is derived from lec_cosmic (pats.transforms), so it runs on these four
     assert [e.key for e in entries] == ["spk2", "spk4", "primary_arm"]
@@ -36,8 +39,14 @@ def _run(pck_per_interval, speakers, seeds=1, jitter=0.0):
     out = {}
     for s in range(seeds):
         pck = np.clip(np.asarray(pck_per_interval) + jitter * rng.standard_normal(len(pck_per_interval)), 0, 1)
-        out[f"seed{s}"] = {"intervals": {"id": [f"i{k:02d}" for k in range(len(pck))], "speaker": list(speakers),
-                                         "pck_sum": (pck * 64).tolist(), "frames": [64] * len(pck)}}
+        out[f"seed{s}"] = {
+            "intervals": {
+                "id": [f"i{k:02d}" for k in range(len(pck))],
+                "speaker": list(speakers),
+                "pck_sum": (pck * 64).tolist(),
+                "frames": [64] * len(pck),
+            }
+        }
     return out
 
 
@@ -55,9 +64,13 @@ def test_compare_is_the_pooled_difference_with_a_bootstrap_p():
 
 
 def _results(runs: dict, speakers):
-    summary = {m: {"pooled": {"pck": (tables._pooled(tables.interval_scores(r)[1]), None), "f1": (0.5, None)},
-                   "per_speaker": {s: {"pck": (0.4, None), "f1": (0.5, None)} for s in speakers}}
-               for m, r in runs.items()}
+    summary = {
+        m: {
+            "pooled": {"pck": (tables._pooled(tables.interval_scores(r)[1]), None), "f1": (0.5, None)},
+            "per_speaker": {s: {"pck": (0.4, None), "f1": (0.5, None)} for s in speakers},
+        }
+        for m, r in runs.items()
+    }
     return {"runs": runs, "summary": summary}
 
 
@@ -66,8 +79,12 @@ def test_table1_bolds_the_significantly_best_and_daggers_beating_the_mean_pose()
     spk = ["corden"] * 10 + ["lec_cosmic"] * 10
     rng = np.random.default_rng(1)
     base = np.linspace(0.3, 0.6, 20)
-    runs = {"mean_pose": _run(base, spk), "random_window": _run(base - 0.1, spk),
-            "mixstage": _run(base + 0.15, spk), "stage": _run(base + 0.02 * rng.standard_normal(20), spk)}
+    runs = {
+        "mean_pose": _run(base, spk),
+        "random_window": _run(base - 0.1, spk),
+        "mixstage": _run(base + 0.15, spk),
+        "stage": _run(base + 0.02 * rng.standard_normal(20), spk),
+    }
     results = {"spk2": {m: _results(runs, entry.speakers) for m in ("mixstage", "stage")}}
     text = tables.table1(results, [entry], ["stage", "mixstage"])
     pooled = next(line for line in text.splitlines() if line.startswith("| 2 | pooled |"))
@@ -86,7 +103,10 @@ def test_table1_daggers_against_the_strongest_trivial_control_and_marks_using_th
     shared = {"mean_pose": _run(base, spk), "random_window": _run(base + 0.2, spk)}
     # both models beat the mean pose clearly, neither beats the random window (the strongest control);
     # mixstage beats its own shuffled-audio control, stage does not
-    own = {"mixstage": (_run(base + 0.15, spk), _run(base, spk)), "stage": (_run(base + 0.1, spk), _run(base + 0.1, spk))}
+    own = {
+        "mixstage": (_run(base + 0.15, spk), _run(base, spk)),
+        "stage": (_run(base + 0.1, spk), _run(base + 0.1, spk)),
+    }
     results = {"spk2": {}}
     for m, (model, shuffled) in own.items():
         runs = {**shared, m: model, "shuffled_audio": shuffled}
@@ -103,10 +123,18 @@ def test_table1_daggers_against_the_strongest_trivial_control_and_marks_using_th
 
 def test_table2_shows_the_transfer_controls_and_the_motion_classifier():
     entry = suites.Entry("2 speakers", "spk2", ("corden", "lec_cosmic"))
-    t_model = {"is": (1.8, None), "transfer_acc": (0.9, None), "is_motion": (1.5, None),
-               "transfer_acc_motion": (0.8, None)}
-    t_held = {"is": (2.0, None), "transfer_acc": (1.0, None), "is_motion": (1.0, None),
-              "transfer_acc_motion": (0.5, None)}
+    t_model = {
+        "is": (1.8, None),
+        "transfer_acc": (0.9, None),
+        "is_motion": (1.5, None),
+        "transfer_acc_motion": (0.8, None),
+    }
+    t_held = {
+        "is": (2.0, None),
+        "transfer_acc": (1.0, None),
+        "is_motion": (1.0, None),
+        "transfer_acc_motion": (0.5, None),
+    }
     summary = {"mixstage": {"transfer": t_model}, "target_mean_pose": {"transfer": t_held}}
     results = {"spk2": {"mixstage": {"summary": summary}}}
     text = tables.table2(results, [entry], ["mixstage"])
@@ -128,8 +156,14 @@ def test_table2_shows_is_paper_numbers_and_chance():
 
 def _interval_bootstrap(a, b):
     from pats import metrics as pm
-    return pm.paired_bootstrap(tables.interval_scores(a)[1], tables.interval_scores(b)[1], n=tables.BOOTSTRAP_N,
-                               seed=0, statistic=tables._pooled)
+
+    return pm.paired_bootstrap(
+        tables.interval_scores(a)[1],
+        tables.interval_scores(b)[1],
+        n=tables.BOOTSTRAP_N,
+        seed=0,
+        statistic=tables._pooled,
+    )
 
 
 def test_seed_and_interval_bootstrap_with_one_seed_is_the_interval_bootstrap():
@@ -174,9 +208,14 @@ def test_seed_resampling_widens_the_interval_when_seeds_disagree():
 def test_run_table_headlines_the_margin_over_the_strongest_trivial_control():
     spk = ["corden"] * 10 + ["lec_cosmic"] * 10
     base = np.linspace(0.3, 0.6, 20)
-    runs = {"mixstage": _run(base + 0.10, spk), "mean_pose": _run(base, spk),
-            "pooled_mean_pose": _run(base - 0.2, spk), "random_window": _run(base + 0.05, spk),
-            "shuffled_audio": _run(base + 0.02, spk), "oracle": _run(base + 0.3, spk)}
+    runs = {
+        "mixstage": _run(base + 0.10, spk),
+        "mean_pose": _run(base, spk),
+        "pooled_mean_pose": _run(base - 0.2, spk),
+        "random_window": _run(base + 0.05, spk),
+        "shuffled_audio": _run(base + 0.02, spk),
+        "oracle": _run(base + 0.3, spk),
+    }
     summary = _results(runs, ["corden", "lec_cosmic"])["summary"]
     summary["target_mean_pose"] = {"transfer": {"transfer_acc": (1.0, None), "transfer_acc_motion": (0.5, None)}}
     head = tables.headline(runs)
@@ -197,8 +236,13 @@ def test_run_table_headlines_the_margin_over_the_strongest_trivial_control():
 
 
 def _perm(own, null, spk_own=None, spk_null=None):
-    return {"permutation": {"permutations": len(null), "own": {"pooled": own, "per_speaker": {"a": spk_own or own}},
-                            "null": {"pooled": list(null), "per_speaker": {"a": list(null if spk_null is None else spk_null)}}}}
+    return {
+        "permutation": {
+            "permutations": len(null),
+            "own": {"pooled": own, "per_speaker": {"a": spk_own or own}},
+            "null": {"pooled": list(null), "per_speaker": {"a": list(null if spk_null is None else spk_null)}},
+        }
+    }
 
 
 def test_audio_test_is_the_exact_permutation_p_over_seeds():

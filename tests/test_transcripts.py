@@ -1,4 +1,5 @@
 """Tests for pats.transcripts: real aligner output, round trips through every format, and bad input."""
+
 from __future__ import annotations
 
 import difflib
@@ -19,17 +20,26 @@ def _norm(word: str) -> str:
 
 
 # A transcript with the awkward cases: quotes, commas, non-ASCII, a zero-length word, touching words.
-SAMPLE = [("Hello,", 0.5, 0.82), ('say "hi"', 0.82, 1.1), ("café", 1.25, 1.25), ("naïve", 1.25, 1.9),
-          ("Jay-Z", 2.0, 2.5), ("I'm", 3.125, 3.5), ("2001", 3.5, 4.0)]
+SAMPLE = [
+    ("Hello,", 0.5, 0.82),
+    ('say "hi"', 0.82, 1.1),
+    ("café", 1.25, 1.25),
+    ("naïve", 1.25, 1.9),
+    ("Jay-Z", 2.0, 2.5),
+    ("I'm", 3.125, 3.5),
+    ("2001", 3.5, 4.0),
+]
 SAMPLE_XMAX = 5.0
 
 
 def _expected(words: list[tuple[str, float, float]]) -> Words:
-    return Words(np.array([w for w, _, _ in words]), np.array([a for _, a, _ in words]),
-                 np.array([b for _, _, b in words]))
+    return Words(
+        np.array([w for w, _, _ in words]), np.array([a for _, a, _ in words]), np.array([b for _, _, b in words])
+    )
 
 
 # ---------------------------------------------------------------- real files
+
 
 @pytest.mark.parametrize("stem", ["acoustic_corpus", "cold_corpus"])
 def test_real_mfa_textgrid_matches_lab_transcript(shared_data: Path, stem: str) -> None:
@@ -86,17 +96,23 @@ def test_real_gentle_words_round_trip_through_every_format(shared_data: Path, tm
 
 # ---------------------------------------------------------------- round trips
 
+
 def _write_all(tmp_path: Path, words: list[tuple[str, float, float]], xmax: float = SAMPLE_XMAX) -> list[Path]:
     """The words as long and short TextGrids (UTF-8, UTF-16 with a BOM, UTF-16-BE without), CSV and Gentle JSON."""
     intervals = tiers_with_silence(words, xmax)
-    tiers = [("TextTier", "beats", [(0.7, "b"), (2.2, "")]), ("IntervalTier", "phones", [(0.0, xmax, "x")]),
-             ("IntervalTier", "Words", intervals)]
+    tiers = [
+        ("TextTier", "beats", [(0.7, "b"), (2.2, "")]),
+        ("IntervalTier", "phones", [(0.0, xmax, "x")]),
+        ("IntervalTier", "Words", intervals),
+    ]
     paths = []
-    for name, writer, enc in [("long.TextGrid", write_long_textgrid, "utf-8"),
-                              ("short.TextGrid", write_short_textgrid, "utf-8"),
-                              ("long16.TextGrid", write_long_textgrid, "utf-16"),
-                              ("short16.textgrid", write_short_textgrid, "utf-16"),
-                              ("long16be.TEXTGRID", write_long_textgrid, "utf-16-be")]:
+    for name, writer, enc in [
+        ("long.TextGrid", write_long_textgrid, "utf-8"),
+        ("short.TextGrid", write_short_textgrid, "utf-8"),
+        ("long16.TextGrid", write_long_textgrid, "utf-16"),
+        ("short16.textgrid", write_short_textgrid, "utf-16"),
+        ("long16be.TEXTGRID", write_long_textgrid, "utf-16-be"),
+    ]:
         writer(tmp_path / name, tiers, xmax, encoding=enc)
         paths.append(tmp_path / name)
     write_csv(tmp_path / "words.csv", words)
@@ -117,21 +133,30 @@ def test_every_format_reads_back_identically(tmp_path: Path) -> None:
 
 def test_doubled_quotes_and_multiline_labels_in_textgrid(tmp_path: Path) -> None:
     # single words around the two multi-word labels, so the tier is not one of utterances (test_word_tiers.py)
-    words = [("one", 0.0, 0.1), ('a ""quoted"" one', 0.1, 0.2), ("two\nlines", 0.3, 0.4), ("x", 0.5, 0.6),
-             ("y", 0.6, 0.7)]
+    words = [
+        ("one", 0.0, 0.1),
+        ('a ""quoted"" one', 0.1, 0.2),
+        ("two\nlines", 0.3, 0.4),
+        ("x", 0.5, 0.6),
+        ("y", 0.6, 0.7),
+    ]
     write_short_textgrid(tmp_path / "q.TextGrid", [("IntervalTier", "words", tiers_with_silence(words, 1.0))], 1.0)
     assert read_words(tmp_path / "q.TextGrid").word.tolist() == ["one", 'a ""quoted"" one', "two\nlines", "x", "y"]
 
 
 def test_old_short_header_and_praat_comments(tmp_path: Path) -> None:
-    text = ('File type = "ooTextFile short"\n"TextGrid"\n\n0\n2\n<exists>\n1\n"IntervalTier"\n"words"\n0\n2\n2\n'
-            '0\n1\n"one"\n1\n2\n"two"\n')
+    text = (
+        'File type = "ooTextFile short"\n"TextGrid"\n\n0\n2\n<exists>\n1\n"IntervalTier"\n"words"\n0\n2\n2\n'
+        '0\n1\n"one"\n1\n2\n"two"\n'
+    )
     (tmp_path / "old.TextGrid").write_text(text)
     assert read_words(tmp_path / "old.TextGrid") == _expected([("one", 0.0, 1.0), ("two", 1.0, 2.0)])
-    long = ('File type = "ooTextFile"\nObject class = "TextGrid"\n\nxmin = 0 ! start\nxmax = 2\ntiers? <exists>\n'
-            'size = 1\nitem []:\n  item [1]:\n    class = "IntervalTier"\n    name = "words"\n    xmin = 0\n'
-            '    xmax = 2\n    intervals: size = 1\n    intervals [1]:\n      xmin = 0.5\n      xmax = 2\n'
-            '      text = "w"\n')
+    long = (
+        'File type = "ooTextFile"\nObject class = "TextGrid"\n\nxmin = 0 ! start\nxmax = 2\ntiers? <exists>\n'
+        'size = 1\nitem []:\n  item [1]:\n    class = "IntervalTier"\n    name = "words"\n    xmin = 0\n'
+        "    xmax = 2\n    intervals: size = 1\n    intervals [1]:\n      xmin = 0.5\n      xmax = 2\n"
+        '      text = "w"\n'
+    )
     (tmp_path / "c.TextGrid").write_text(long)
     assert read_words(tmp_path / "c.TextGrid") == _expected([("w", 0.5, 2.0)])
 
@@ -148,8 +173,10 @@ def test_tier_choice(tmp_path: Path) -> None:
     cases = {
         "named.TextGrid": ([("IntervalTier", "phones", a), ("IntervalTier", "WORDS", b)], ["second"]),
         "praatio.TextGrid": ([("IntervalTier", "phone", a), ("IntervalTier", "word", b)], ["second"]),
-        "first.TextGrid": ([("TextTier", "points", [(0.5, "p")]), ("IntervalTier", "utt", a),
-                            ("IntervalTier", "other", b)], ["first"]),
+        "first.TextGrid": (
+            [("TextTier", "points", [(0.5, "p")]), ("IntervalTier", "utt", a), ("IntervalTier", "other", b)],
+            ["first"],
+        ),
     }
     for name, (tiers, want) in cases.items():
         write_long_textgrid(tmp_path / name, tiers, 1.0)
@@ -166,8 +193,10 @@ def test_silence_markers_are_not_words(tmp_path: Path) -> None:
 
 
 def test_csv_columns_case_insensitive_extra_ignored_and_sorted(tmp_path: Path) -> None:
-    (tmp_path / "t.csv").write_text("\ufeff,WORD, start ,End,confidence\n0,b,2.0,2.5,0.9\n1,a,1.0,1.5,0.8\n"
-                                    "2,z,1.0,1.0,0.7\n\n3,c,1.0,1.2,0.5\r\n", encoding="utf-8")
+    (tmp_path / "t.csv").write_text(
+        "\ufeff,WORD, start ,End,confidence\n0,b,2.0,2.5,0.9\n1,a,1.0,1.5,0.8\n2,z,1.0,1.0,0.7\n\n3,c,1.0,1.2,0.5\r\n",
+        encoding="utf-8",
+    )
     got = read_words(tmp_path / "t.csv")
     # Sorted by (start, end), stably: z (1.0-1.0), c (1.0-1.2), a (1.0-1.5), b.
     assert got.word.tolist() == ["z", "c", "a", "b"]
@@ -175,16 +204,21 @@ def test_csv_columns_case_insensitive_extra_ignored_and_sorted(tmp_path: Path) -
 
 
 def test_sort_is_stable_for_equal_times(tmp_path: Path) -> None:
-    write_csv(tmp_path / "t.csv", [("x", 1.0, 1.0), ("short", 0.7, 0.8), ("y", 0.5, 0.6), ("w", 1.0, 1.0),
-                                   ("long", 0.5, 3.0)])
+    write_csv(
+        tmp_path / "t.csv", [("x", 1.0, 1.0), ("short", 0.7, 0.8), ("y", 0.5, 0.6), ("w", 1.0, 1.0), ("long", 0.5, 3.0)]
+    )
     assert read_words(tmp_path / "t.csv").word.tolist() == ["y", "long", "short", "x", "w"]
 
 
 def test_gentle_words_not_aligned_are_skipped(tmp_path: Path) -> None:
-    doc = {"transcript": "a b c", "words": [
-        {"case": "success", "word": "a", "alignedWord": "a", "start": 0.5, "end": 0.75},
-        {"case": "not-found-in-audio", "word": "b", "alignedWord": "b"},
-        {"case": "success", "word": "C", "alignedWord": "<unk>", "start": 1, "end": 2}]}
+    doc = {
+        "transcript": "a b c",
+        "words": [
+            {"case": "success", "word": "a", "alignedWord": "a", "start": 0.5, "end": 0.75},
+            {"case": "not-found-in-audio", "word": "b", "alignedWord": "b"},
+            {"case": "success", "word": "C", "alignedWord": "<unk>", "start": 1, "end": 2},
+        ],
+    }
     (tmp_path / "g.json").write_text(json.dumps(doc))
     assert read_words(tmp_path / "g.json") == _expected([("a", 0.5, 0.75), ("C", 1.0, 2.0)])
     (tmp_path / "e.json").write_text('{"transcript": "", "words": []}')
@@ -237,9 +271,12 @@ def test_words_structure() -> None:
 
 # ---------------------------------------------------------------- bad input
 
+
 def _short_tg(intervals: str, n: int = 1) -> str:
-    return ('File type = "ooTextFile"\nObject class = "TextGrid"\n\n0\n5\n<exists>\n1\n"IntervalTier"\n"words"\n'
-            f"0\n5\n{n}\n{intervals}")
+    return (
+        'File type = "ooTextFile"\nObject class = "TextGrid"\n\n0\n5\n<exists>\n1\n"IntervalTier"\n"words"\n'
+        f"0\n5\n{n}\n{intervals}"
+    )
 
 
 GARBAGE = random.Random(7).randbytes(3000)
@@ -255,8 +292,11 @@ BAD: dict[str, tuple[str, bytes | str, str]] = {
     "binary TextGrid": ("b.TextGrid", b"ooBinaryFile\x08TextGrid\x00\x01", "binary"),
     "truncated TextGrid": ("t.TextGrid", _short_tg('0\n1\n"a"\n1\n', 2), "truncated"),
     "truncated TextGrid string": ("t.TextGrid", _short_tg('0\n1\n"abc'), "unterminated"),
-    "truncated UTF-16": ("t.TextGrid", "\ufeff".encode("utf-16-le") + _short_tg('0\n1\n"a"\n').encode("utf-16-le")[:-1],
-                         "UTF-16"),
+    "truncated UTF-16": (
+        "t.TextGrid",
+        "\ufeff".encode("utf-16-le") + _short_tg('0\n1\n"a"\n').encode("utf-16-le")[:-1],
+        "UTF-16",
+    ),
     "truncated json": ("t.json", '{"words": [{"case": "success", "word": "a", "start": 1', "JSON"),
     "truncated csv": ("t.csv", 'Word,Start,End\na,1,2\n"b,3', "CSV"),
     "csv missing column": ("m.csv", "Word,Start,Stop\na,1,2\n", "End"),
@@ -275,25 +315,45 @@ BAD: dict[str, tuple[str, bytes | str, str]] = {
     "json string time": ("j.json", '{"words": [{"case": "success", "word": "a", "start": "0", "end": 1}]}', "number"),
     "json bool time": ("j.json", '{"words": [{"case": "success", "word": "a", "start": true, "end": 1}]}', "number"),
     "json negative": ("j.json", '{"words": [{"case": "success", "word": "a", "start": -0.5, "end": 1}]}', "negative"),
-    "json end before start": ("j.json", '{"words": [{"case": "success", "word": "a", "start": 2, "end": 1}]}',
-                              "before"),
+    "json end before start": (
+        "j.json",
+        '{"words": [{"case": "success", "word": "a", "start": 2, "end": 1}]}',
+        "before",
+    ),
     "json deep nesting": ("d.json", "[" * 200000 + "]" * 200000, "deep"),
-    "json huge int": ("d.json", '{"words": [{"case": "success", "word": "a", "start": 0, "end": 1' + "0" * 400 + "}]}",
-                      "large"),
+    "json huge int": (
+        "d.json",
+        '{"words": [{"case": "success", "word": "a", "start": 0, "end": 1' + "0" * 400 + "}]}",
+        "large",
+    ),
     "TextGrid negative": ("n.TextGrid", _short_tg('-1\n1\n"a"\n'), "negative"),
     "TextGrid end before start": ("n.TextGrid", _short_tg('2\n1\n"a"\n'), "before"),
     "TextGrid undefined time": ("n.TextGrid", _short_tg('--undefined--\n1\n"a"\n'), "not a number"),
     "TextGrid shifted short": ("n.TextGrid", _short_tg('0\nnan\n1\n"a"\n'), "unexpected text"),
-    "TextGrid bad long key": ("k.TextGrid", 'File type = "ooTextFile"\nObject class = "TextGrid"\n\nxmin = 0\n'
-                              'xmax = abc\nxmax = 1\ntiers? <exists>\nsize = 0\n', "expected 'xmax'"),
+    "TextGrid bad long key": (
+        "k.TextGrid",
+        'File type = "ooTextFile"\nObject class = "TextGrid"\n\nxmin = 0\n'
+        "xmax = abc\nxmax = 1\ntiers? <exists>\nsize = 0\n",
+        "expected 'xmax'",
+    ),
     "TextGrid trailing content": ("x.TextGrid", _short_tg('0\n1\n"a"\n1\n2\n"b"\n'), "after the last"),
     "TextGrid fractional size": ("x.TextGrid", _short_tg('0\n1\n"a"\n', n=1.5), "count"),  # type: ignore[arg-type]
-    "TextGrid only point tiers": ("p.TextGrid", 'File type = "ooTextFile"\nObject class = "TextGrid"\n\n0\n5\n'
-                                  '<exists>\n1\n"TextTier"\n"beats"\n0\n5\n1\n2.5\n"b"\n', "no tier of intervals"),
-    "TextGrid no tiers": ("p.TextGrid", 'File type = "ooTextFile"\nObject class = "TextGrid"\n\n0\n5\n<absent>\n',
-                          "no tier of intervals"),
-    "TextGrid zero tiers": ("p.TextGrid", 'File type = "ooTextFile"\nObject class = "TextGrid"\n\n0\n5\n'
-                            '<exists>\n0\n', "no tier of intervals"),
+    "TextGrid only point tiers": (
+        "p.TextGrid",
+        'File type = "ooTextFile"\nObject class = "TextGrid"\n\n0\n5\n'
+        '<exists>\n1\n"TextTier"\n"beats"\n0\n5\n1\n2.5\n"b"\n',
+        "no tier of intervals",
+    ),
+    "TextGrid no tiers": (
+        "p.TextGrid",
+        'File type = "ooTextFile"\nObject class = "TextGrid"\n\n0\n5\n<absent>\n',
+        "no tier of intervals",
+    ),
+    "TextGrid zero tiers": (
+        "p.TextGrid",
+        'File type = "ooTextFile"\nObject class = "TextGrid"\n\n0\n5\n<exists>\n0\n',
+        "no tier of intervals",
+    ),
     "TextGrid other object": ("o.TextGrid", 'File type = "ooTextFile"\nObject class = "Pitch 1"\n\n0\n', "Pitch"),
     "TextGrid unknown tier class": ("o.TextGrid", _short_tg("").replace('"IntervalTier"', '"FooTier"'), "FooTier"),
     "TextGrid without header": ("h.TextGrid", "0\n5\n<exists>\n", "ooTextFile"),
@@ -338,7 +398,7 @@ def test_mutated_files_raise_only_transcript_error(tmp_path: Path) -> None:
             elif op == 1:
                 del data[at:]
             elif op == 2:
-                del data[at:at + rng.randint(1, 40)]
+                del data[at : at + rng.randint(1, 40)]
             else:
                 data[at:at] = bytes(rng.choice(b'"<>!.-0123456789e\n {}[],:') for _ in range(rng.randint(1, 8)))
             if not data:

@@ -1,4 +1,5 @@
 """`pats validate`: a sound corpus passes; each kind of damage is reported, naming the damaged file."""
+
 import shutil
 
 import h5py
@@ -18,9 +19,17 @@ def corpus(tmp_path_factory):
     rc.video(raw, "v1", 6.0)
     rc.video(raw, "v2", 3.0, words=False)
     rc.video(raw, "empty", 2.0, nobody=True)
-    rc.table(raw, [("a1", "alice", "train", "0.0", "2.0", "v1"), ("a2", "alice", "dev", "2.0", "4.0", "v1"),
-                   ("b1", "bob", "test", "0.0", "3.0", "v2"), ("a1", "alice", "train", "0.0", "2.0", "v1"),
-                   ("nobody", "bob", "train", "0.0", "2.0", "empty")], {"v1": 30, "v2": 30, "empty": 30})
+    rc.table(
+        raw,
+        [
+            ("a1", "alice", "train", "0.0", "2.0", "v1"),
+            ("a2", "alice", "dev", "2.0", "4.0", "v1"),
+            ("b1", "bob", "test", "0.0", "3.0", "v2"),
+            ("a1", "alice", "train", "0.0", "2.0", "v1"),
+            ("nobody", "bob", "train", "0.0", "2.0", "empty"),
+        ],
+        {"v1": 30, "v2": 30, "empty": 30},
+    )
     out = tmp_path_factory.mktemp("corpus")
     ingest(raw, out, jobs=1, shard_seconds=2.0)
     return out

@@ -4,6 +4,7 @@ The TextGrids are variants of the real MFA output in ../shared/data/speech/mfa (
 rebuilt in tmp_path: the word tier renamed `word` and placed after a `phone` tier (as praatio writes
 them), unnamed tiers, and an utterance tier (the words between two silences joined into one label).
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -31,8 +32,9 @@ def _real(shared_data: Path, stem: str = "acoustic_corpus") -> tuple[float, dict
         assert lines[i] == '"IntervalTier"'
         name, n = lines[i + 1].strip('"'), int(lines[i + 4])
         i += 5
-        tiers[name] = [(float(lines[i + 3 * k]), float(lines[i + 3 * k + 1]), lines[i + 3 * k + 2][1:-1])
-                       for k in range(n)]
+        tiers[name] = [
+            (float(lines[i + 3 * k]), float(lines[i + 3 * k + 1]), lines[i + 3 * k + 2][1:-1]) for k in range(n)
+        ]
         i += 3 * n
     assert set(tiers) == {"words", "phones"}
     return xmax, tiers
@@ -72,8 +74,15 @@ def test_word_tier_named_word_after_a_phone_tier(shared_data: Path, tmp_path: Pa
 def test_first_interval_tier_is_used_and_the_guess_recorded(shared_data: Path, tmp_path: Path) -> None:
     xmax, tiers = _real(shared_data)
     path = tmp_path / "unnamed.TextGrid"
-    write_long_textgrid(path, [("TextTier", "beats", [(1.0, "b")]), ("IntervalTier", "Tier 1", tiers["words"]),
-                               ("IntervalTier", "Tier 2", tiers["phones"])], xmax)
+    write_long_textgrid(
+        path,
+        [
+            ("TextTier", "beats", [(1.0, "b")]),
+            ("IntervalTier", "Tier 1", tiers["words"]),
+            ("IntervalTier", "Tier 2", tiers["phones"]),
+        ],
+        xmax,
+    )
     assert read_words(path) == read_words(shared_data / "speech" / "mfa" / "acoustic_corpus.TextGrid")
     [(code, message)] = _notes(path)
     assert code == "words_tier_guessed" and code in CODES
@@ -107,6 +116,7 @@ def test_the_whole_lab_transcript_as_one_interval_is_refused(shared_data: Path, 
 
 def test_utterance_rule_needs_most_labels_to_hold_several_words(tmp_path: Path) -> None:
     """Multi-word labels in at most half of the labelled intervals are words ("New York"); in more, utterances."""
+
     def grid(labels: list[str]) -> Path:
         items = [(float(i), i + 1.0, w) for i, w in enumerate(labels)]
         path = tmp_path / f"g{len(labels)}_{sum(' ' in w for w in labels)}.TextGrid"
@@ -114,7 +124,11 @@ def test_utterance_rule_needs_most_labels_to_hold_several_words(tmp_path: Path) 
         return path
 
     assert read_words(grid(["New York", "is", "big", "San Francisco", "", "sil"])).word.tolist() == [
-        "New York", "is", "big", "San Francisco"]  # 2 of 4: silence and empty intervals do not count
+        "New York",
+        "is",
+        "big",
+        "San Francisco",
+    ]  # 2 of 4: silence and empty intervals do not count
     with pytest.raises(TranscriptError, match="no word timings"):
         read_words(grid(["New York", "is", "big city", "San Francisco", "sp"]))  # 3 of 4
     with pytest.raises(TranscriptError, match="no word timings"):
@@ -136,6 +150,7 @@ def test_codes_and_warning_action_are_defined() -> None:
 
 # ---------------------------------------------------------------- end to end through ingest
 
+
 @pytest.fixture(scope="module")
 def tier_corpus(shared_data: Path, tmp_path_factory) -> tuple[Path, Path]:
     xmax, tiers = _real(shared_data)
@@ -144,8 +159,10 @@ def tier_corpus(shared_data: Path, tmp_path_factory) -> tuple[Path, Path]:
     grids = {
         "named": [("IntervalTier", "phone", tiers["phones"]), ("IntervalTier", "word", tiers["words"])],
         "guessed": [("IntervalTier", "Tier 1", tiers["words"]), ("IntervalTier", "Tier 2", tiers["phones"])],
-        "utter": [("IntervalTier", "utterance", _utterances(tiers["words"])),
-                  ("IntervalTier", "phones", tiers["phones"])],
+        "utter": [
+            ("IntervalTier", "utterance", _utterances(tiers["words"])),
+            ("IntervalTier", "phones", tiers["phones"]),
+        ],
     }
     for name, tg in grids.items():
         rc.video(raw, name, 4.0, words=False)
@@ -171,8 +188,10 @@ def test_ingest_records_the_guessed_tier_and_refuses_the_utterance_tier(tier_cor
     _, out = tier_corpus
     c = Corpus(out)
     got = {(r.interval_id, r.modality, r.file, r.code, r.action) for r in c.rejects.itertuples()}
-    assert got == {("guessed1", "text", "transcripts/guessed.TextGrid", "words_tier_guessed", "warning"),
-                   ("utter1", "text", "transcripts/utter.TextGrid", "no_word_timings", "modality missing")}
+    assert got == {
+        ("guessed1", "text", "transcripts/guessed.TextGrid", "words_tier_guessed", "warning"),
+        ("utter1", "text", "transcripts/utter.TextGrid", "no_word_timings", "modality missing"),
+    }
     reason = c.rejects.set_index("interval_id").loc["utter1", "reason"]
     assert "'utterance'" in reason and "no word timings" in reason
     assert "'Tier 1'" in c.rejects.set_index("interval_id").loc["guessed1", "reason"]
@@ -185,10 +204,12 @@ def test_ingest_records_the_guessed_tier_and_refuses_the_utterance_tier(tier_cor
 
 def test_strict_ingest_stops_at_a_rejection_not_at_a_warning(tier_corpus, tmp_path: Path) -> None:
     from pats.ingest import IngestError
+
     raw, _ = tier_corpus
     table = (raw / "intervals.csv").read_text().splitlines()
     only_guessed = tmp_path / "raw"
     import shutil
+
     shutil.copytree(raw, only_guessed)
     (only_guessed / "intervals.csv").write_text("\n".join([table[0]] + [r for r in table[1:] if "guessed" in r]) + "\n")
     ingest(only_guessed, tmp_path / "ok", jobs=1, strict=True)  # the warning is recorded, nothing stops

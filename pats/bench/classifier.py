@@ -1,4 +1,5 @@
 """The inception-score speaker classifiers and the style-transfer scores."""
+
 from __future__ import annotations
 
 import json
@@ -22,6 +23,7 @@ if TYPE_CHECKING:
 
 # -------------------------------------------------------------------------------------- classifier
 
+
 def _view(features: str | None) -> Callable[[Any], Any]:
     """The classifier's input view of z-space windows: themselves, or ``pm.motion_features`` of them."""
     if features is None:
@@ -31,28 +33,41 @@ def _view(features: str | None) -> Callable[[Any], Any]:
     return lambda x: torch.from_numpy(pm.motion_features(x, features).astype(np.float32))
 
 
-def train_classifier(data: _Data, cdir: str | os.PathLike, preset: str, steps: int, seed: int = 0,
-                     device: str | torch.device | None = "cpu", features: str | None = None,
-                     progress: Progress | None = None, **settings: Any) -> tuple[Model, dict]:
+def train_classifier(
+    data: _Data,
+    cdir: str | os.PathLike,
+    preset: str,
+    steps: int,
+    seed: int = 0,
+    device: str | torch.device | None = "cpu",
+    features: str | None = None,
+    progress: Progress | None = None,
+    **settings: Any,
+) -> tuple[Model, dict]:
     """Train (once per folder ``cdir``) the speaker classifier for the inception score; returns (model, info).
     ``features="velocity"`` trains the motion classifier on ``pm.motion_features(window, "velocity")`` of the
     same batches instead, cached beside it (``classifier_velocity.pt``, ``info_velocity.json``). ``progress``
     gets the training's ``step`` events (run ``classifier`` or ``classifier_<features>``)."""
     from ..models import build, checkpoint
     from ..samplers import BalancedBatchSampler
+
     cdir = Path(cdir)
     view = _view(features)
     path = cdir / ("classifier" if features is None else f"classifier_{features}")
     meta = cdir / ("info.json" if features is None else f"info_{features}.json")
     if meta.is_file() and path.with_suffix(".pt").is_file():
         info = json.loads(meta.read_text())
-        if (info.get("steps") == steps and info.get("speakers") == data.speakers
-                and info.get("features", "pose") == (features or "pose")
-                and info.get("protocol", "paper") == data.protocol):  # the protocols' train windows differ
+        if (
+            info.get("steps") == steps
+            and info.get("speakers") == data.speakers
+            and info.get("features", "pose") == (features or "pose")
+            and info.get("protocol", "paper") == data.protocol
+        ):  # the protocols' train windows differ
             return checkpoint.load(path, device=device), info
     t0 = time.perf_counter()
-    model: Model = build("classifier", preset=preset, n_speakers=len(data.speakers), seed=seed, device=device,
-                         **settings)
+    model: Model = build(
+        "classifier", preset=preset, n_speakers=len(data.speakers), seed=seed, device=device, **settings
+    )
     sampler = BalancedBatchSampler(data.train, data.batch_size, seed=seed)
     step = 0
     while step < steps:
@@ -74,15 +89,24 @@ def train_classifier(data: _Data, cdir: str | os.PathLike, preset: str, steps: i
     test = data.windows("test")
     p = pm.classifier_probs(model, view(test[POSE]))
     acc = float((p.argmax(1) == test["style"].numpy()).mean()) if len(p) else float("nan")
-    info = {"path": str(path.with_suffix(".pt")), "sha256": sha256_file(path.with_suffix(".pt")),
-            "steps": steps, "speakers": data.speakers, "seed": seed, "features": features or "pose",
-            "protocol": data.protocol, "test_acc": acc, "seconds": time.perf_counter() - t0}
+    info = {
+        "path": str(path.with_suffix(".pt")),
+        "sha256": sha256_file(path.with_suffix(".pt")),
+        "steps": steps,
+        "speakers": data.speakers,
+        "seed": seed,
+        "features": features or "pose",
+        "protocol": data.protocol,
+        "test_acc": acc,
+        "seconds": time.perf_counter() - t0,
+    }
     meta.write_text(json.dumps(info, indent=1))
     return model, info
 
 
-def _transfer_scores(make: Callable[[np.ndarray, int], npt.ArrayLike], clf: Model, data: _Data,
-                     clf_motion: Model | None = None) -> dict[str, dict]:
+def _transfer_scores(
+    make: Callable[[np.ndarray, int], npt.ArrayLike], clf: Model, data: _Data, clf_motion: Model | None = None
+) -> dict[str, dict]:
     """Style transfer of the outputs ``make(src_mask, j)`` ((n, T, 96) z-space windows for the test windows of
     ``src_mask`` in the style of speaker j) for each pair of :func:`transfer_pairs` (every ordered pair, or
     (s, s + 1 mod N) under the official protocol, whose IS is then the official one-split estimate), per pair
@@ -112,13 +136,22 @@ def _transfer_scores(make: Callable[[np.ndarray, int], npt.ArrayLike], clf: Mode
     return {"pairs": res, "pooled": pooled}
 
 
-def _transfer(model: Model, clf: Model, data: _Data, style_of_global: Callable[[torch.Tensor], torch.Tensor],
-              clf_motion: Model | None = None) -> dict[str, dict]:
+def _transfer(
+    model: Model,
+    clf: Model,
+    data: _Data,
+    style_of_global: Callable[[torch.Tensor], torch.Tensor],
+    clf_motion: Model | None = None,
+) -> dict[str, dict]:
     test = data.windows("test")
     return _transfer_scores(
-        lambda m, j: _generate(model, test[AUDIO][m], style_of_global(torch.full((int(m.sum()),), j)),
-                               sizes=data.calls("test", m)),
-        clf, data, clf_motion)
+        lambda m, j: _generate(
+            model, test[AUDIO][m], style_of_global(torch.full((int(m.sum()),), j)), sizes=data.calls("test", m)
+        ),
+        clf,
+        data,
+        clf_motion,
+    )
 
 
 def _transfer_controls(data: _Data, seed: int, clf: Model, clf_motion: Model | None = None) -> dict[str, dict]:
@@ -136,8 +169,11 @@ def _transfer_controls(data: _Data, seed: int, clf: Model, clf_motion: Model | N
 
     def window(m: np.ndarray, j: int) -> np.ndarray:
         return tr_pose[rng.choice(np.flatnonzero(tr_style == j), size=int(m.sum()))]
-    return {"target_mean_pose": _transfer_scores(held, clf, data, clf_motion),
-            "target_random_window": _transfer_scores(window, clf, data, clf_motion)}
+
+    return {
+        "target_mean_pose": _transfer_scores(held, clf, data, clf_motion),
+        "target_random_window": _transfer_scores(window, clf, data, clf_motion),
+    }
 
 
 def pooled_transfer(probs_by_target: list[tuple[np.ndarray, int]], compat: str | None = None) -> dict[str, float]:

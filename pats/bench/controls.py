@@ -1,4 +1,5 @@
 """The controls that use the model: shuffled audio and the permutation test of audio use."""
+
 from __future__ import annotations
 
 from collections.abc import Callable, Hashable, Iterable, Mapping
@@ -14,6 +15,7 @@ if TYPE_CHECKING:
     from .core import Progress, _Data
 
 # ------------------------------------------------------------------------------------- shuffled audio
+
 
 def _cycle(keys: list, rng: np.random.Generator) -> dict:
     """A random cyclic permutation of ``keys`` (Sattolo's algorithm): a derangement, key -> image."""
@@ -90,8 +92,13 @@ def _pooled_pck(data: _Data, pred: np.ndarray, gt: np.ndarray, style: np.ndarray
     return out
 
 
-def audio_null(gen: Callable[[torch.Tensor], np.ndarray], data: _Data, seed: int, permutations: int = PERMUTATIONS,
-               progress: Progress | None = None) -> dict | None:
+def audio_null(
+    gen: Callable[[torch.Tensor], np.ndarray],
+    data: _Data,
+    seed: int,
+    permutations: int = PERMUTATIONS,
+    progress: Progress | None = None,
+) -> dict | None:
     """The permutation null of audio use: the model's pooled PCK (over all test windows and per speaker) when
     driven by ``permutations`` random re-pairings of audio and test intervals (:func:`shuffled_audio_donors`
     draws 0 .. permutations - 1, the first being the scored ``shuffled_audio`` control), beside its PCK on the
@@ -103,8 +110,10 @@ def audio_null(gen: Callable[[torch.Tensor], np.ndarray], data: _Data, seed: int
     per re-pairing."""
     test = data.windows("test")
     gt, style = test[POSE].numpy(), test["style"].numpy()
-    null: dict[str, Any] = {"pooled": [], "per_speaker": {spk: [] for spk in data.speakers
-                                                         if (style == data.speakers.index(spk)).any()}}
+    null: dict[str, Any] = {
+        "pooled": [],
+        "per_speaker": {spk: [] for spk in data.speakers if (style == data.speakers.index(spk)).any()},
+    }
     for k in range(int(permutations)):
         donor, _ = shuffled_audio_donors(data, seed, k)
         if donor is None:
@@ -114,7 +123,14 @@ def audio_null(gen: Callable[[torch.Tensor], np.ndarray], data: _Data, seed: int
         for spk, v in x["per_speaker"].items():
             null["per_speaker"][spk].append(v)
         if progress:
-            progress({"event": "progress", "stage": "permutation test", "unit": "re-pairings", "done": k + 1,
-                      "total": int(permutations)})
+            progress(
+                {
+                    "event": "progress",
+                    "stage": "permutation test",
+                    "unit": "re-pairings",
+                    "done": k + 1,
+                    "total": int(permutations),
+                }
+            )
     own = _pooled_pck(data, gen(test[AUDIO]), gt, style)
     return {"permutations": int(permutations), "own": own, "null": null}

@@ -1,4 +1,5 @@
 """The harness's names, the data of a speaker set (`_Data`) and the scoring of outputs (`score`, `_Scorer`)."""
+
 from __future__ import annotations
 
 import hashlib
@@ -51,8 +52,10 @@ SELECT_NAMES = {"l1": "L1", "pck": "PCK", "spatialNorm": "spatialNorm"}
 HIGHER_IS_BETTER = ("pck",)
 #: Per protocol: the audio alignment (PATSDataset ``audio=``), the hop of the dev windows of the selection pass
 #: and the default selection key.
-PROTOCOL_SETTINGS: dict[str, dict[str, Any]] = {"paper": {"audio": "resample", "dev_hop": None, "select": "l1"},
-                                                "official": {"audio": "strided", "dev_hop": 5, "select": "spatialNorm"}}
+PROTOCOL_SETTINGS: dict[str, dict[str, Any]] = {
+    "paper": {"audio": "resample", "dev_hop": None, "select": "l1"},
+    "official": {"audio": "strided", "dev_hop": 5, "select": "spatialNorm"},
+}
 #: Seed of the fixed shuffle of the dev windows before they are cut into the official selection pass's calls.
 DEV_ORDER_SEED = 0
 #: Tolerance of timing_f1, pose frames at 15 fps.
@@ -66,10 +69,10 @@ CONTROL_DOC = {
     "pooled_mean_pose": "the mean training pose over all the set's speakers, held still",
     "random_window": "for each test window a random training window of the same speaker (rng = seed)",
     "shuffled_audio": "the trained model, told the window's own speaker, driven by the audio of another test "
-                      "interval (seeded derangement of the test intervals, within a speaker where it has two or "
-                      "more; window k gets window k mod n of its donor)",
+    "interval (seeded derangement of the test intervals, within a speaker where it has two or "
+    "more; window k gets window k mod n of its donor)",
     "oracle": "the audio-determined clean pose of the synthetic corpus (truth.h5 videos/<video>/oracle) at the "
-              "pose times, in the PATS layout, cut and z-normalised like the test windows",
+    "pose times, in the PATS layout, cut and z-normalised like the test windows",
     "target_mean_pose": "style transfer: the target speaker's mean training pose, held still",
     "target_random_window": "style transfer: a random training window of the target speaker (rng = seed)",
 }
@@ -107,11 +110,18 @@ def _runs(ids: npt.ArrayLike) -> list[int]:
 class _Data:
     """The datasets, statistics and k-means priors of one speaker set, under one protocol (:data:`PROTOCOLS`)."""
 
-    def __init__(self, corpus: Corpus, speakers: Iterable[str], batch_size: int, protocol: str = "paper",
-                 progress: Progress | None = None) -> None:
+    def __init__(
+        self,
+        corpus: Corpus,
+        speakers: Iterable[str],
+        batch_size: int,
+        protocol: str = "paper",
+        progress: Progress | None = None,
+    ) -> None:
         from ..dataset import PATSDataset
         from ..models import priors as pr
         from ..stats import compute_stats
+
         self.speakers = list(speakers)
         self.protocol = _protocol(protocol)
         settings = PROTOCOL_SETTINGS[self.protocol]
@@ -125,8 +135,14 @@ class _Data:
         done(0)
         self.stats = compute_stats(corpus, self.speakers, (POSE, AUDIO), split="train")
         done(1)
-        kw = dict(modalities=(POSE, AUDIO), drop_joints="mixstage", audio=self.audio, stats=self.stats,
-                  in_memory=True, dtype="float32")  # the models run float32, whatever the corpus stores
+        kw = dict(
+            modalities=(POSE, AUDIO),
+            drop_joints="mixstage",
+            audio=self.audio,
+            stats=self.stats,
+            in_memory=True,
+            dtype="float32",
+        )  # the models run float32, whatever the corpus stores
         self.train = PATSDataset(corpus, self.speakers, split="train", hop=5, **kw)
         done(2)
         self.splits = {"dev": PATSDataset(corpus, self.speakers, split="dev", hop=settings["dev_hop"], **kw)}
@@ -199,17 +215,28 @@ def normalize_pose(data: _Data, px96: npt.ArrayLike) -> np.ndarray:
     statistics, exactly as PATSDataset does: ``(x - mean) / sqrt(var + EPS)`` in float32 (the counterpart of
     ``data.pixels``)."""
     from ..dataset import EPS
+
     mean, var = data.stats[POSE]
     mean = np.asarray(mean, np.float64).reshape(-1)[_KEEP].astype(np.float32)
     inv = (1.0 / np.sqrt(np.asarray(var, np.float64).reshape(-1)[_KEEP] + EPS)).astype(np.float32)
     return (np.asarray(px96, np.float32) - mean) * inv
 
 
-def _metrics(pred_z: np.ndarray, gt_z: np.ndarray, p_px: np.ndarray, g_px: np.ndarray, p_lab: np.ndarray,
-             g_lab: np.ndarray, mean_px104: np.ndarray, groups: npt.ArrayLike,
-             onsets: Iterable[np.ndarray] | None = None, strokes: Iterable[np.ndarray] | None = None,
-             spatial_mean: np.ndarray | None = None, compat: str | None = None,
-             sizes: Sequence[int] | None = None) -> dict[str, float]:
+def _metrics(
+    pred_z: np.ndarray,
+    gt_z: np.ndarray,
+    p_px: np.ndarray,
+    g_px: np.ndarray,
+    p_lab: np.ndarray,
+    g_lab: np.ndarray,
+    mean_px104: np.ndarray,
+    groups: npt.ArrayLike,
+    onsets: Iterable[np.ndarray] | None = None,
+    strokes: Iterable[np.ndarray] | None = None,
+    spatial_mean: np.ndarray | None = None,
+    compat: str | None = None,
+    sizes: Sequence[int] | None = None,
+) -> dict[str, float]:
     """``compat="mixstage"``: the official definitions, the windows of each call (``sizes``, windows per call)
     joined into one sequence (one call per test interval)."""
     if compat is None:
@@ -251,9 +278,15 @@ def _metrics(pred_z: np.ndarray, gt_z: np.ndarray, p_px: np.ndarray, g_px: np.nd
     return {k: float(out[k]) for k in keys}
 
 
-def score(data: _Data, pred_z: npt.ArrayLike, gt_z: npt.ArrayLike, mean_px104: np.ndarray,
-          groups: npt.ArrayLike | None = None, onsets: Iterable[np.ndarray] | None = None,
-          strokes: Iterable[np.ndarray] | None = None) -> dict[str, float]:
+def score(
+    data: _Data,
+    pred_z: npt.ArrayLike,
+    gt_z: npt.ArrayLike,
+    mean_px104: np.ndarray,
+    groups: npt.ArrayLike | None = None,
+    onsets: Iterable[np.ndarray] | None = None,
+    strokes: Iterable[np.ndarray] | None = None,
+) -> dict[str, float]:
     """Metrics of z-space (N, T, 96) predictions against the GT, clean definitions: STYLE_METRICS,
     ``f1_macro``, ``diversity_within``, ``fid`` and the EXPRESSIVE_METRICS (about ``data.mean_pose``);
     ``beat_consistency`` with ``onsets`` (per window the audio onset frames) and the TIMING_METRICS with
@@ -261,8 +294,19 @@ def score(data: _Data, pred_z: npt.ArrayLike, gt_z: npt.ArrayLike, mean_px104: n
     group)."""
     pred_z, gt_z = np.asarray(pred_z, np.float64), np.asarray(gt_z, np.float64)
     groups = np.zeros(len(pred_z), np.int64) if groups is None else np.asarray(groups)
-    return _metrics(pred_z, gt_z, _to104(data.pixels(pred_z)), _to104(data.pixels(gt_z)), _labels(data, pred_z),
-                    _labels(data, gt_z), mean_px104, groups, onsets, strokes, spatial_mean=data.mean_pose)
+    return _metrics(
+        pred_z,
+        gt_z,
+        _to104(data.pixels(pred_z)),
+        _to104(data.pixels(gt_z)),
+        _labels(data, pred_z),
+        _labels(data, gt_z),
+        mean_px104,
+        groups,
+        onsets,
+        strokes,
+        spatial_mean=data.mean_pose,
+    )
 
 
 def _intervals(data: _Data, pred: np.ndarray, gt: np.ndarray) -> dict[str, list]:
@@ -273,9 +317,12 @@ def _intervals(data: _Data, pred: np.ndarray, gt: np.ndarray) -> dict[str, list]
     table = data.splits["test"].window_table()
     frame_pck = pm.pck_frames(_to104(data.pixels(pred)), _to104(data.pixels(gt)), compat=data.compat).sum(-1)
     ids, first, inv = np.unique(table["interval_id"].to_numpy(str), return_index=True, return_inverse=True)
-    return {"id": ids.tolist(), "speaker": table["speaker"].to_numpy()[first].tolist(),
-            "pck_sum": np.bincount(inv, weights=frame_pck).tolist(),
-            "frames": (np.bincount(inv) * gt.shape[1]).tolist()}
+    return {
+        "id": ids.tolist(),
+        "speaker": table["speaker"].to_numpy()[first].tolist(),
+        "pck_sum": np.bincount(inv, weights=frame_pck).tolist(),
+        "frames": (np.bincount(inv) * gt.shape[1]).tolist(),
+    }
 
 
 class _Scorer:
@@ -306,13 +353,28 @@ class _Scorer:
 
         def one(m: np.ndarray) -> dict[str, float]:
             idx = np.flatnonzero(m)
-            return _metrics(pred[idx], self.gt[idx], p_px[idx], self.gt_px[idx], p_lab[idx], self.gt_labels[idx],
-                            self.mean_px, self.style[idx], [self.onsets[i] for i in idx],
-                            None if self.strokes is None else [self.strokes[i] for i in idx],
-                            spatial_mean=self.spatial_mean, compat=data.compat, sizes=data.calls("test", m))
+            return _metrics(
+                pred[idx],
+                self.gt[idx],
+                p_px[idx],
+                self.gt_px[idx],
+                p_lab[idx],
+                self.gt_labels[idx],
+                self.mean_px,
+                self.style[idx],
+                [self.onsets[i] for i in idx],
+                None if self.strokes is None else [self.strokes[i] for i in idx],
+                spatial_mean=self.spatial_mean,
+                compat=data.compat,
+                sizes=data.calls("test", m),
+            )
+
         per = {spk: one(self.style == i) for i, spk in enumerate(self.data.speakers) if (self.style == i).any()}
-        return {"per_speaker": per, "pooled": one(np.ones(len(pred), bool)),
-                "intervals": _intervals(self.data, pred, self.gt)}
+        return {
+            "per_speaker": per,
+            "pooled": one(np.ones(len(pred), bool)),
+            "intervals": _intervals(self.data, pred, self.gt),
+        }
 
 
 def _score_all(data: _Data, pred: npt.ArrayLike, test: object = None) -> dict[str, Any]:
@@ -321,5 +383,7 @@ def _score_all(data: _Data, pred: npt.ArrayLike, test: object = None) -> dict[st
 
 
 def _protocol_message(where: str | os.PathLike, found: str, wanted: str) -> str:
-    return (f"{where} was made under protocol {found!r}; it is not resumed under protocol {wanted!r} "
-            f"(give another --out, or --protocol {found})")
+    return (
+        f"{where} was made under protocol {found!r}; it is not resumed under protocol {wanted!r} "
+        f"(give another --out, or --protocol {found})"
+    )

@@ -1,4 +1,5 @@
 """Pictures of a finished run: `render_run` and `read_results`."""
+
 from __future__ import annotations
 
 import json
@@ -16,6 +17,7 @@ from .training import _generate, dev_history
 
 # ------------------------------------------------------------------------------------------ pictures
 
+
 def read_results(run_dir: str | os.PathLike) -> dict:
     """The results.json of a finished bench run folder; ValueError naming the folder and what to give instead."""
     run_dir = Path(run_dir)
@@ -23,8 +25,9 @@ def read_results(run_dir: str | os.PathLike) -> dict:
     if not path.is_file():
         if (run_dir / "suite.json").is_file():
             raise ValueError(f"{run_dir}: a suite folder; give one of its runs, <suite out>/<set>/<model>")
-        raise ValueError(f"{run_dir}: not a finished pats bench run (no results.json); give the --out of a "
-                         "pats bench run")
+        raise ValueError(
+            f"{run_dir}: not a finished pats bench run (no results.json); give the --out of a pats bench run"
+        )
     try:
         results = json.loads(path.read_text(encoding="utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -34,10 +37,16 @@ def read_results(run_dir: str | os.PathLike) -> dict:
     return results
 
 
-def render_run(run_dir: str | os.PathLike, out: str | os.PathLike | None = None,
-               corpus: str | os.PathLike | None = None, windows: int = 4, seed: int = 0, run_seed: int = 0,
-               audio: str | os.PathLike | None = None,
-               progress: Callable[[int, int], None] | None = None) -> list[Path]:
+def render_run(
+    run_dir: str | os.PathLike,
+    out: str | os.PathLike | None = None,
+    corpus: str | os.PathLike | None = None,
+    windows: int = 4,
+    seed: int = 0,
+    run_seed: int = 0,
+    audio: str | os.PathLike | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[Path]:
     """Pictures of a finished bench run into ``out`` (default ``<run_dir>/render``): for ``windows`` random
     test windows a video of the ground truth beside the generated gestures (shoulder-normalised pixels,
     root-relative; the masked neck, nose and eyes at the root), the style x content grid of style transfer
@@ -65,15 +74,17 @@ def render_run(run_dir: str | os.PathLike, out: str | os.PathLike | None = None,
     seed_dir = run_dir / f"seed{run_seed}"
     pred = np.zeros(test[POSE].shape, np.float32)
     if (seed_dir / name).is_dir():  # one multi-speaker model: each window in its own speaker's style
-        pred[:] = _generate(checkpoint.load(seed_dir / name / "best"), test[AUDIO], test["style"],
-                            sizes=data.calls("test"))
+        pred[:] = _generate(
+            checkpoint.load(seed_dir / name / "best"), test[AUDIO], test["style"], sizes=data.calls("test")
+        )
     else:  # one model per speaker
         for i, spk in enumerate(speakers):
             m = style == i
             if m.any():
                 model = checkpoint.load(seed_dir / f"{name}_{spk}" / "best")
-                pred[m] = _generate(model, test[AUDIO][m], torch.zeros(int(m.sum()), dtype=torch.long),
-                                    sizes=data.calls("test", m))
+                pred[m] = _generate(
+                    model, test[AUDIO][m], torch.zeros(int(m.sum()), dtype=torch.long), sizes=data.calls("test", m)
+                )
     gt_px, pred_px = _to104(data.pixels(test[POSE].numpy())), _to104(data.pixels(pred))
     written = []
     rng = np.random.default_rng(seed)
@@ -86,9 +97,15 @@ def render_run(run_dir: str | os.PathLike, out: str | os.PathLike | None = None,
             found = render.audio_source(source, str(table["interval_id"].iloc[i]), audio)
             if found is not None:
                 sound = dict(audio=found[0], audio_offset=found[1] + int(table["start_frame"].iloc[i]) / FPS)
-        written.append(render.render_video(out / f"window{k}_{speakers[style[i]]}.mp4",
-                                           {"ground truth": gt_px[i], name: pred_px[i]},
-                                           speaker=str(cfg["speakers"][style[i]]), poster=True, **sound))
+        written.append(
+            render.render_video(
+                out / f"window{k}_{speakers[style[i]]}.mp4",
+                {"ground truth": gt_px[i], name: pred_px[i]},
+                speaker=str(cfg["speakers"][style[i]]),
+                poster=True,
+                **sound,
+            )
+        )
         if progress is not None:
             progress(k + 1, len(picked))
     transfer = results["runs"][name][f"seed{run_seed}"].get("transfer", {}).get("pairs", {})
@@ -98,8 +115,15 @@ def render_run(run_dir: str | os.PathLike, out: str | os.PathLike | None = None,
             src, tgt = pair.split("->")
             grid[speakers.index(tgt), speakers.index(src)] = value["transfer_acc"]
         # per pair the IS is 1 by construction (every output should be the one target): show the hit rate
-        written.append(render.heatmap_grid(out / "transfer_grid.png", grid, speakers, speakers,
-                                           title=f"{name}: style transfer, fraction classified as the target"))
+        written.append(
+            render.heatmap_grid(
+                out / "transfer_grid.png",
+                grid,
+                speakers,
+                speakers,
+                title=f"{name}: style transfer, fraction classified as the target",
+            )
+        )
     features = np.concatenate([gt_px, pred_px])[:, ::4].reshape(2 * len(gt_px), -1)
     labels = [f"{speakers[s]} (truth)" for s in style] + [f"{speakers[s]} ({name})" for s in style]
     written.append(render.tsne_plot(out / "tsne.png", features, np.array(labels), seed=seed))
@@ -108,14 +132,28 @@ def render_run(run_dir: str | os.PathLike, out: str | os.PathLike | None = None,
         curves[state.parent.name] = dev_history(json.loads(state.read_text(encoding="utf-8")), cfg["select"])
     metric = SELECT_NAMES.get(cfg["select"], cfg["select"])
     better = "higher" if cfg["select"] in HIGHER_IS_BETTER else "lower"
-    written.append(render.loss_curves(out / "dev_curves.png", curves,
-                                      title=f"dev {metric} ({better} is better)", ylabel=metric))
-    facts = {"model": str(cfg["model"]), "speakers": ", ".join(map(str, cfg["speakers"])),
-             "corpus": str(cfg["corpus"]), "preset": str(cfg["preset"]), "steps": str(cfg["steps"]),
-             "seeds": ", ".join(map(str, cfg["seeds"])), "selection": f"dev {metric} ({better} is better)",
-             "protocol": str(cfg.get("protocol", "paper")), "videos and pictures": f"seed {run_seed}"}
+    written.append(
+        render.loss_curves(out / "dev_curves.png", curves, title=f"dev {metric} ({better} is better)", ylabel=metric)
+    )
+    facts = {
+        "model": str(cfg["model"]),
+        "speakers": ", ".join(map(str, cfg["speakers"])),
+        "corpus": str(cfg["corpus"]),
+        "preset": str(cfg["preset"]),
+        "steps": str(cfg["steps"]),
+        "seeds": ", ".join(map(str, cfg["seeds"])),
+        "selection": f"dev {metric} ({better} is better)",
+        "protocol": str(cfg.get("protocol", "paper")),
+        "videos and pictures": f"seed {run_seed}",
+    }
     table_md = run_dir / "table.md"
-    written.append(render.write_report(
-        out / "report.html", f"pats bench: {name} on {len(speakers)} speaker(s)", facts,
-        table_md.read_text(encoding="utf-8") if table_md.is_file() else "(no table.md in the run folder)", written))
+    written.append(
+        render.write_report(
+            out / "report.html",
+            f"pats bench: {name} on {len(speakers)} speaker(s)",
+            facts,
+            table_md.read_text(encoding="utf-8") if table_md.is_file() else "(no table.md in the run folder)",
+            written,
+        )
+    )
     return written

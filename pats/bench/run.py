@@ -1,4 +1,5 @@
 """Orchestration: `run_bench` (a model beside its controls, seeds, results files) and `run_suite`."""
+
 from __future__ import annotations
 
 import csv
@@ -48,6 +49,7 @@ if TYPE_CHECKING:
 
 # ------------------------------------------------------------------------------------------ the bench
 
+
 def _references(data: _Data, seed: int) -> dict[str, np.ndarray]:
     test = data.windows("test")
     train = data.windows("train")
@@ -55,8 +57,10 @@ def _references(data: _Data, seed: int) -> dict[str, np.ndarray]:
     tr_pose, tr_style, te_style = train[POSE].numpy(), train["style"].numpy(), test["style"].numpy()
     # each speaker's own mean pose: a model is told the speaker, so a pooled mean would be a straw man
     means = {int(s): tr_pose[tr_style == s].mean((0, 1)) for s in np.unique(te_style)}
-    out = {"mean_pose": np.stack([np.broadcast_to(means[int(s)], (T, tr_pose.shape[-1])) for s in te_style]),
-           "pooled_mean_pose": np.broadcast_to(tr_pose.mean((0, 1)), (n, T, tr_pose.shape[-1])).copy()}
+    out = {
+        "mean_pose": np.stack([np.broadcast_to(means[int(s)], (T, tr_pose.shape[-1])) for s in te_style]),
+        "pooled_mean_pose": np.broadcast_to(tr_pose.mean((0, 1)), (n, T, tr_pose.shape[-1])).copy(),
+    }
     rng = np.random.default_rng(seed)
     pick = np.empty(n, dtype=np.int64)
     for k, s in enumerate(te_style):
@@ -72,8 +76,10 @@ def _summarise(per_seed: dict) -> dict:
     out = {}
     if all("pooled" in s for s in seeds):
         spk = [k for k in seeds[0]["per_speaker"] if all(k in s["per_speaker"] for s in seeds)]
-        out = {"per_speaker": {k: pm.mean_std([s["per_speaker"][k] for s in seeds]) for k in spk},
-               "pooled": pm.mean_std([s["pooled"] for s in seeds])}
+        out = {
+            "per_speaker": {k: pm.mean_std([s["per_speaker"][k] for s in seeds]) for k in spk},
+            "pooled": pm.mean_std([s["pooled"] for s in seeds]),
+        }
     if all(s.get("transfer", {}).get("pooled") for s in seeds):
         out["transfer"] = pm.mean_std([s["transfer"]["pooled"] for s in seeds])
     return out
@@ -89,13 +95,27 @@ def _nan_to_none(x: Any) -> Any:
     return x
 
 
-def run_bench(corpus: Corpus | str | os.PathLike, model: str = "mixstage", speakers: Sequence[str] | None = None,
-              preset: str = "cpu", seeds: Iterable[int] = (0,), steps: int = 1000, device: str = "cpu",
-              out: str | os.PathLike = "bench", batch_size: int = 16, eval_every: int | None = None,
-              progress: Progress | None = None, select: str | None = None, classifier_steps: int = 300,
-              model_settings: Mapping[str, Any] | None = None, classifier_settings: Mapping[str, Any] | None = None,
-              classifier_dir: str | os.PathLike | None = None, truth: str | os.PathLike | None = None,
-              permutations: int = PERMUTATIONS, protocol: str = "paper") -> dict:
+def run_bench(
+    corpus: Corpus | str | os.PathLike,
+    model: str = "mixstage",
+    speakers: Sequence[str] | None = None,
+    preset: str = "cpu",
+    seeds: Iterable[int] = (0,),
+    steps: int = 1000,
+    device: str = "cpu",
+    out: str | os.PathLike = "bench",
+    batch_size: int = 16,
+    eval_every: int | None = None,
+    progress: Progress | None = None,
+    select: str | None = None,
+    classifier_steps: int = 300,
+    model_settings: Mapping[str, Any] | None = None,
+    classifier_settings: Mapping[str, Any] | None = None,
+    classifier_dir: str | os.PathLike | None = None,
+    truth: str | os.PathLike | None = None,
+    permutations: int = PERMUTATIONS,
+    protocol: str = "paper",
+) -> dict:
     """Train ``model`` for ``steps`` iterations per seed (one model per speaker for s2g/cmixgan), select on
     dev, evaluate on test beside the controls (:data:`CONTROLS`), and write results.json / results.csv /
     table.md into ``out``. Re-running with the same ``out`` resumes (under the same ``protocol`` only).
@@ -113,6 +133,7 @@ def run_bench(corpus: Corpus | str | os.PathLike, model: str = "mixstage", speak
     from .. import shards
     from ..corpus import Corpus, split_digest
     from ..models import build
+
     t_start = time.perf_counter()
     # every argument is checked before anything is written into out
     check_device(device)
@@ -141,22 +162,42 @@ def run_bench(corpus: Corpus | str | os.PathLike, model: str = "mixstage", speak
     dev = None if device == "cpu" else device
     main = distributed.is_main()  # under torchrun the other ranks only train
     progress = progress if main else None
-    config = {"corpus": str(corpus.path), "model": model, "speakers": speakers, "preset": preset,
-              "seeds": seeds, "steps": int(steps), "device": str(device),
-              "batch_size": int(batch_size), "eval_every": eval_every, "select": select,
-              "classifier_steps": int(classifier_steps), "model_settings": model_settings,
-              "classifier_settings": classifier_settings, "audio": PROTOCOL_SETTINGS[protocol]["audio"],
-              "window": 64, "train_hop": 5, "eval_hop": None, "drop_joints": "mixstage", "f1_clusters": 8,
-              "truth": None if truth is None else str(truth), "timing_tol": TIMING_TOL,
-              "motion_classifier": MOTION_VIEW, "permutations": int(permutations), "protocol": protocol,
-              "dev_hop": PROTOCOL_SETTINGS[protocol]["dev_hop"],
-              "transfer_pairs": "(s + 1) mod N" if protocol == "official" else "all ordered pairs"}
+    config = {
+        "corpus": str(corpus.path),
+        "model": model,
+        "speakers": speakers,
+        "preset": preset,
+        "seeds": seeds,
+        "steps": int(steps),
+        "device": str(device),
+        "batch_size": int(batch_size),
+        "eval_every": eval_every,
+        "select": select,
+        "classifier_steps": int(classifier_steps),
+        "model_settings": model_settings,
+        "classifier_settings": classifier_settings,
+        "audio": PROTOCOL_SETTINGS[protocol]["audio"],
+        "window": 64,
+        "train_hop": 5,
+        "eval_hop": None,
+        "drop_joints": "mixstage",
+        "f1_clusters": 8,
+        "truth": None if truth is None else str(truth),
+        "timing_tol": TIMING_TOL,
+        "motion_classifier": MOTION_VIEW,
+        "permutations": int(permutations),
+        "protocol": protocol,
+        "dev_hop": PROTOCOL_SETTINGS[protocol]["dev_hop"],
+        "transfer_pairs": "(s + 1) mod N" if protocol == "official" else "all ordered pairs",
+    }
     timings: dict[str, float] = {}
     t = time.perf_counter()
     data = _Data(corpus, speakers, batch_size, protocol, progress)  # an unknown speaker fails here
     if int(batch_size) > len(data.train):
-        raise ValueError(f"batch_size {batch_size}: more than the {len(data.train)} training windows of "
-                         f"{', '.join(speakers)}; give at most {len(data.train)}")
+        raise ValueError(
+            f"batch_size {batch_size}: more than the {len(data.train)} training windows of "
+            f"{', '.join(speakers)}; give at most {len(data.train)}"
+        )
     gt = read_truth(truth, data) if truth is not None else None  # before training: a wrong file fails fast
     out.mkdir(parents=True, exist_ok=True)
     timings["data_seconds"] = time.perf_counter() - t
@@ -167,10 +208,20 @@ def run_bench(corpus: Corpus | str | os.PathLike, model: str = "mixstage", speak
     if multi and main:
         t = time.perf_counter()
         cdir = classifier_dir or out / "classifier"
-        clf, clf_info = train_classifier(data, cdir, preset, classifier_steps, seed=0, device=dev,
-                                         progress=progress, **classifier_settings)
-        clf_m, clf_m_info = train_classifier(data, cdir, preset, classifier_steps, seed=0, device=dev,
-                                             features=MOTION_VIEW, progress=progress, **classifier_settings)
+        clf, clf_info = train_classifier(
+            data, cdir, preset, classifier_steps, seed=0, device=dev, progress=progress, **classifier_settings
+        )
+        clf_m, clf_m_info = train_classifier(
+            data,
+            cdir,
+            preset,
+            classifier_steps,
+            seed=0,
+            device=dev,
+            features=MOTION_VIEW,
+            progress=progress,
+            **classifier_settings,
+        )
         timings["classifier_seconds"] = time.perf_counter() - t
     test = data.windows("test")
     scorer = _Scorer(data, gt) if main else None
@@ -187,10 +238,23 @@ def run_bench(corpus: Corpus | str | os.PathLike, model: str = "mixstage", speak
             bests: dict[str, tuple[Model, Callable[[torch.Tensor], torch.Tensor]]] = {}
             sel: dict[str, dict] = {}
             for spk in speakers:
+
                 def mk(spk: str = spk, seed: int = seed) -> Model:
                     return build(model, preset=preset, n_speakers=1, seed=seed, device=dev, **model_settings)
-                best, info, style_of = train_run(mk, data, [spk], sdir / f"{model}_{spk}", seed, steps,
-                                                 eval_every, dev, select, progress, f"{model}_{spk}")
+
+                best, info, style_of = train_run(
+                    mk,
+                    data,
+                    [spk],
+                    sdir / f"{model}_{spk}",
+                    seed,
+                    steps,
+                    eval_every,
+                    dev,
+                    select,
+                    progress,
+                    f"{model}_{spk}",
+                )
                 bests[spk], sel[spk] = (best, style_of), info
             if not main:
                 continue
@@ -203,17 +267,21 @@ def run_bench(corpus: Corpus | str | os.PathLike, model: str = "mixstage", speak
                         pred[m] = _generate(best, audio[m], style_of(test["style"][m]), sizes=data.calls("test", m))
                 return pred
         else:
+
             def mk(seed: int = seed) -> Model:
-                return build(model, preset=preset, n_speakers=len(speakers), seed=seed, device=dev,
-                             **model_settings)
-            best, sel, style_of = train_run(mk, data, speakers, sdir / model, seed, steps, eval_every, dev,
-                                            select, progress, model)
+                return build(model, preset=preset, n_speakers=len(speakers), seed=seed, device=dev, **model_settings)
+
+            best, sel, style_of = train_run(
+                mk, data, speakers, sdir / model, seed, steps, eval_every, dev, select, progress, model
+            )
             if not main:
                 continue
 
-            def gen(audio: torch.Tensor, best: Model = best,
-                    style_of: Callable[[torch.Tensor], torch.Tensor] = style_of) -> np.ndarray:
+            def gen(
+                audio: torch.Tensor, best: Model = best, style_of: Callable[[torch.Tensor], torch.Tensor] = style_of
+            ) -> np.ndarray:
                 return _generate(best, audio, style_of(test["style"]), sizes=data.calls("test"))
+
         assert scorer is not None  # main
         res = scorer(gen(test[AUDIO]))
         res["selection"] = sel
@@ -225,10 +293,11 @@ def run_bench(corpus: Corpus | str | os.PathLike, model: str = "mixstage", speak
             runs[name][f"seed{seed}"] = scorer(ref)
         donor, donors = shuffled_audio_donors(data, seed)
         if donor is not None:
-            runs["shuffled_audio"][f"seed{seed}"] = {**scorer(gen(test[AUDIO][torch.from_numpy(donor)])),
-                                                     "donors": donors,
-                                                     "permutation": audio_null(gen, data, seed, permutations,
-                                                                               progress)}
+            runs["shuffled_audio"][f"seed{seed}"] = {
+                **scorer(gen(test[AUDIO][torch.from_numpy(donor)])),
+                "donors": donors,
+                "permutation": audio_null(gen, data, seed, permutations, progress),
+            }
         if "oracle" in runs:
             assert gt is not None  # the oracle is the truth file's
             oracle_res = oracle_res or scorer(gt["oracle"])  # the same for every seed
@@ -253,20 +322,33 @@ def run_bench(corpus: Corpus | str | os.PathLike, model: str = "mixstage", speak
     manifest = corpus.path / shards.MANIFEST
     info_split = (corpus.info.get("split") or {}).get("digest")
     provenance = {
-        "corpus": str(corpus.path), "manifest_sha256": sha256_file(manifest),
+        "corpus": str(corpus.path),
+        "manifest_sha256": sha256_file(manifest),
         "split_digest": info_split or split_digest(corpus.manifest),
         "split_digest_source": "corpus.info" if info_split else "computed (pats.corpus.split_digest)",
-        "pats_version": __version__, "torch_version": torch.__version__, "seeds": config["seeds"],
-        "classifier": clf_info, "motion_classifier": clf_m_info, "timings": timings,
+        "pats_version": __version__,
+        "torch_version": torch.__version__,
+        "seeds": config["seeds"],
+        "classifier": clf_info,
+        "motion_classifier": clf_m_info,
+        "timings": timings,
         "world_size": distributed.world_size(),
         "windows": {"train": len(data.train), "dev": len(data.splits["dev"]), "test": len(data.splits["test"])},
         "truth": None if gt is None else {"path": gt["path"], "sha256": gt["sha256"]},
         "controls_skipped": skipped,
     }
     head = tables.headline(runs)
-    results = _nan_to_none({"schema": SCHEMA, "config": config, "provenance": provenance,
-                            "controls": {k: CONTROL_DOC[k] for k in CONTROLS if k in runs}, "runs": runs,
-                            "summary": summary, "headline": head})
+    results = _nan_to_none(
+        {
+            "schema": SCHEMA,
+            "config": config,
+            "provenance": provenance,
+            "controls": {k: CONTROL_DOC[k] for k in CONTROLS if k in runs},
+            "runs": runs,
+            "summary": summary,
+            "headline": head,
+        }
+    )
     (out / "results.json").write_text(json.dumps(results, indent=1))
     with open(out / "results.csv", "w", newline="") as f:
         w = csv.writer(f)
@@ -274,8 +356,9 @@ def run_bench(corpus: Corpus | str | os.PathLike, model: str = "mixstage", speak
         for name, r in runs.items():
             for sk_, res in r.items():
                 s = int(sk_[4:])
-                rows = list(res.get("per_speaker", {}).items()) + ([("pooled", res["pooled"])] if "pooled" in res
-                                                                    else [])
+                rows = list(res.get("per_speaker", {}).items()) + (
+                    [("pooled", res["pooled"])] if "pooled" in res else []
+                )
                 for spk, d in rows:
                     for k, v in d.items():
                         w.writerow([name, s, spk, k, repr(float(v))])
@@ -284,8 +367,9 @@ def run_bench(corpus: Corpus | str | os.PathLike, model: str = "mixstage", speak
                         w.writerow([name, s, pair, k, repr(float(v))])
                 for k, v in (res.get("transfer") or {}).get("pooled", {}).items():
                     w.writerow([name, s, "transfer_pooled", k, repr(float(v))])
-    (out / "table.md").write_text(tables.run_table(summary, speakers, f"{model}, preset {preset}, {steps} steps",
-                                                   runs, head, protocol=protocol))
+    (out / "table.md").write_text(
+        tables.run_table(summary, speakers, f"{model}, preset {preset}, {steps} steps", runs, head, protocol=protocol)
+    )
     return results
 
 
@@ -309,8 +393,6 @@ def _check_seeds(seeds: Iterable[int]) -> list[int]:
     return out
 
 
-
-
 def device_choices() -> tuple[str, ...]:
     """The --device forms this torch build takes: cpu, cuda, cuda:N, and mps where torch was built with it."""
     mps = getattr(torch.backends, "mps", None)
@@ -326,17 +408,18 @@ def check_device(device: str) -> str:
         raise ValueError(f"device {device!r}: give one of {', '.join(choices)}")
     if device.startswith("cuda"):
         if not torch.cuda.is_available():
-            raise ValueError(f"device {device!r}: this torch ({torch.__version__}) sees no CUDA device; give cpu, "
-                             "or install a CUDA build of torch on a machine with an NVIDIA GPU")
+            raise ValueError(
+                f"device {device!r}: this torch ({torch.__version__}) sees no CUDA device; give cpu, "
+                "or install a CUDA build of torch on a machine with an NVIDIA GPU"
+            )
         n = torch.cuda.device_count()
         if m.group(1) is not None and int(m.group(1)) >= n:
             raise ValueError(f"device {device!r}: this machine has {n} CUDA device(s), cuda:0 to cuda:{n - 1}")
     if device == "mps" and not torch.backends.mps.is_available():
-        raise ValueError("device 'mps': this torch was built with MPS but it is not available on this machine; "
-                         "give cpu")
+        raise ValueError(
+            "device 'mps': this torch was built with MPS but it is not available on this machine; give cpu"
+        )
     return device
-
-
 
 
 def _check_protocol(out: Path, cdir: Path, protocol: str) -> None:
@@ -360,8 +443,9 @@ def corpus_speakers(corpus: Corpus) -> list[str]:
     return sorted(corpus.summary()["speaker"].astype(str).unique())
 
 
-def suite_steps(entries: Iterable[Entry], models: Iterable[str], seeds: Sequence[int], steps: int,
-                classifier_steps: int) -> dict[tuple[str, str], int]:
+def suite_steps(
+    entries: Iterable[Entry], models: Iterable[str], seeds: Sequence[int], steps: int, classifier_steps: int
+) -> dict[tuple[str, str], int]:
     """The training steps of every run of a suite, (set key, model) -> steps: each seed's training (one a
     speaker for the single-speaker models), and the set's two style classifiers in its first multi-speaker
     model's run (the runs of a set share them)."""
@@ -386,8 +470,13 @@ class GridProgress:
 
     first: float | None
 
-    def __init__(self, progress: Progress, suite: str, plan: dict[tuple[str, str], int],
-                 clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        progress: Progress,
+        suite: str,
+        plan: dict[tuple[str, str], int],
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self.progress, self.suite, self.plan, self.clock = progress, suite, plan, clock
         self.finished = 0  # steps of the finished runs
         self.runs_done = 0
@@ -428,13 +517,28 @@ class GridProgress:
         if self.first is not None and self.trained:
             elapsed = self.clock() - self.first
             eta = (total - done) * elapsed / self.trained if elapsed > 0 else None
-        self.progress({"event": "grid", "suite": self.suite, "runs_done": self.runs_done, "runs": len(self.plan),
-                       "done": done, "total": total, "eta_s": eta})
+        self.progress(
+            {
+                "event": "grid",
+                "suite": self.suite,
+                "runs_done": self.runs_done,
+                "runs": len(self.plan),
+                "done": done,
+                "total": total,
+                "eta_s": eta,
+            }
+        )
 
 
-def run_suite(corpus: Corpus | str | os.PathLike, suite: str = "table1", models: Iterable[str] | None = None,
-              out: str | os.PathLike = "bench", progress: Progress | None = None, protocol: str = "paper",
-              **settings: Any) -> dict:
+def run_suite(
+    corpus: Corpus | str | os.PathLike,
+    suite: str = "table1",
+    models: Iterable[str] | None = None,
+    out: str | os.PathLike = "bench",
+    progress: Progress | None = None,
+    protocol: str = "paper",
+    **settings: Any,
+) -> dict:
     """Run one of the paper's grids (``pats.suites``: ``table1`` or ``table2``) with :func:`run_bench`, one run
     folder per (speaker set, model) under ``out/<set>/<model>/`` (the runs of a set share
     ``out/<set>/classifier``), and write ``out/<suite>.md`` (the paper's layout, its numbers beside ours) and
@@ -443,6 +547,7 @@ def run_suite(corpus: Corpus | str | os.PathLike, suite: str = "table1", models:
     ``settings`` go to run_bench (preset, seeds, steps, ...). Re-running resumes every run."""
     from .. import suites
     from ..corpus import Corpus
+
     if suite not in suites.SUITE_MODELS:
         raise ValueError(f"suite {suite!r}: give one of {', '.join(suites.SUITE_MODELS)}")
     models = list(models or suites.SUITE_MODELS[suite])
@@ -463,16 +568,24 @@ def run_suite(corpus: Corpus | str | os.PathLike, suite: str = "table1", models:
     grid = None
     if progress:
         default = inspect.signature(run_bench).parameters
-        plan = suite_steps(entries, models, *(settings.get(k, default[k].default)
-                                              for k in ("seeds", "steps", "classifier_steps")))
+        plan = suite_steps(
+            entries, models, *(settings.get(k, default[k].default) for k in ("seeds", "steps", "classifier_steps"))
+        )
         grid = progress = GridProgress(progress, suite, plan)
     for entry in entries:
         for name in models:
             if grid:
                 grid.begin()
             results.setdefault(entry.key, {})[name] = run_bench(
-                corpus, model=name, speakers=list(entry.speakers), out=out / entry.key / name, progress=progress,
-                classifier_dir=out / entry.key / "classifier", protocol=protocol, **settings)
+                corpus,
+                model=name,
+                speakers=list(entry.speakers),
+                out=out / entry.key / name,
+                progress=progress,
+                classifier_dir=out / entry.key / "classifier",
+                protocol=protocol,
+                **settings,
+            )
             if grid:
                 grid.end(entry.key, name)
     if not distributed.is_main():
@@ -482,9 +595,21 @@ def run_suite(corpus: Corpus | str | os.PathLike, suite: str = "table1", models:
     if skipped:
         text += "\nNot run:\n\n" + "\n".join(f"- {m}" for m in skipped) + "\n"
     (out / f"{suite}.md").write_text(text, encoding="utf-8")
-    summary = {"schema": "pats.suite/1", "suite": suite, "protocol": protocol, "models": models,
-               "skipped": skipped,
-               "entries": [{"label": e.label, "key": e.key, "speakers": list(e.speakers),
-                            "runs": {m: str(out / e.key / m) for m in models}} for e in entries]}
+    summary = {
+        "schema": "pats.suite/1",
+        "suite": suite,
+        "protocol": protocol,
+        "models": models,
+        "skipped": skipped,
+        "entries": [
+            {
+                "label": e.label,
+                "key": e.key,
+                "speakers": list(e.speakers),
+                "runs": {m: str(out / e.key / m) for m in models},
+            }
+            for e in entries
+        ],
+    }
     (out / "suite.json").write_text(json.dumps(summary, indent=1), encoding="utf-8")
     return {**summary, "table": text, "results": results}

@@ -1,4 +1,5 @@
 """Training one model with dev selection, checkpoints and resume; generating from it."""
+
 from __future__ import annotations
 
 import json
@@ -31,27 +32,31 @@ if TYPE_CHECKING:
 
 # ------------------------------------------------------------------------------------------ training
 
+
 def _seed_step(seed: int, step: int) -> None:
-    torch.manual_seed((int(seed) * 1_000_003 + int(step)) % (2 ** 63))
+    torch.manual_seed((int(seed) * 1_000_003 + int(step)) % (2**63))
 
 
-def _generate(model: Model, audio: torch.Tensor, style: torch.Tensor | None, bs: int = 64,
-              sizes: Sequence[int] | None = None) -> np.ndarray:
+def _generate(
+    model: Model, audio: torch.Tensor, style: torch.Tensor | None, bs: int = 64, sizes: Sequence[int] | None = None
+) -> np.ndarray:
     """z-space poses of (N, T, mels) audio windows, in batches of ``bs`` windows; with ``sizes`` (windows per
     call, in order: :meth:`_Data.calls`) the windows of each call joined along time into one sequence and
     generated at once, as the official ``sample_loop`` does per test interval, and cut back into windows."""
     if sizes is not None:
         outs, i = [], 0
         for n in sizes:
-            seq = audio[i:i + n].reshape(1, -1, audio.shape[-1])
-            y = model.generate(seq, style[i:i + 1] if torch.is_tensor(style) else style).cpu()
+            seq = audio[i : i + n].reshape(1, -1, audio.shape[-1])
+            y = model.generate(seq, style[i : i + 1] if torch.is_tensor(style) else style).cpu()
             outs.append(y.reshape(n, -1, y.shape[-1]))
             i += n
         if i != len(audio):
             raise ValueError(f"sizes add up to {i} windows, not {len(audio)}")
         return torch.cat(outs).numpy()
-    outs = [model.generate(audio[i:i + bs], style[i:i + bs] if torch.is_tensor(style) else style).cpu()
-            for i in range(0, len(audio), bs)]
+    outs = [
+        model.generate(audio[i : i + bs], style[i : i + bs] if torch.is_tensor(style) else style).cpu()
+        for i in range(0, len(audio), bs)
+    ]
     return torch.cat(outs).numpy()
 
 
@@ -69,8 +74,9 @@ def _dev_calls(data: _Data, keep: npt.ArrayLike) -> tuple[np.ndarray, list[int]]
     return order, [min(bs, len(order) - i) for i in range(0, len(order), bs)]
 
 
-def _dev_score(model: Model, data: _Data, ds_speakers: Iterable[str], style_of: Callable[[torch.Tensor], torch.Tensor],
-               select: str) -> float | None:
+def _dev_score(
+    model: Model, data: _Data, ds_speakers: Iterable[str], style_of: Callable[[torch.Tensor], torch.Tensor], select: str
+) -> float | None:
     """The dev score of ``select`` with its true sign (PCK: higher is better), None without dev windows."""
     dev = data.windows("dev")
     keep = np.isin(dev["style"].numpy(), [data.speakers.index(s) for s in ds_speakers])
@@ -92,17 +98,23 @@ def _dev_score(model: Model, data: _Data, ds_speakers: Iterable[str], style_of: 
 
 def _save_state(run_dir: Path, model: Model, state: dict) -> None:
     from ..models import checkpoint
+
     checkpoint.save(model, run_dir / "last", extra={"step": state["step"]})
-    opt = {"optimizers": [o.state_dict() for o in _optimizers(model)],
-           "schedulers": [s.state_dict() for s in getattr(model, "schedulers", ())]}
+    opt = {
+        "optimizers": [o.state_dict() for o in _optimizers(model)],
+        "schedulers": [s.state_dict() for s in getattr(model, "schedulers", ())],
+    }
     with atomic.replacing(run_dir / "last_opt.pt") as tmp:
         torch.save(opt, tmp)
     atomic.write_text(json.dumps(state, indent=1), run_dir / "state.json")
 
 
 def _optimizers(model: Model) -> list[torch.optim.Optimizer]:
-    return [o for o in (getattr(model, "opt_g", None), getattr(model, "opt_d", None), getattr(model, "opt", None))
-            if o is not None]
+    return [
+        o
+        for o in (getattr(model, "opt_g", None), getattr(model, "opt_d", None), getattr(model, "opt", None))
+        if o is not None
+    ]
 
 
 def _better(select: str, score: float, best: float | None) -> bool:
@@ -128,6 +140,7 @@ def dev_history(state: dict, select: str) -> list[tuple[int, float]]:
 
 def _load_state(run_dir: Path, device: str | torch.device | None, select: str) -> tuple[Model, dict | None]:
     from ..models import checkpoint
+
     if not (run_dir / "state.json").is_file():
         return None, None
     state = _true_sign(json.loads((run_dir / "state.json").read_text()), select)
@@ -140,33 +153,57 @@ def _load_state(run_dir: Path, device: str | torch.device | None, select: str) -
     return model, state
 
 
-def train_run(build_model: Callable[[], Model], data: _Data, run_speakers: Sequence[str], run_dir: str | os.PathLike,
-              seed: int, steps: int, eval_every: int, device: str | torch.device | None, select: str = "l1",
-              progress: Progress | None = None,
-              label: str = "model") -> tuple[Model, dict, Callable[[torch.Tensor], torch.Tensor]]:
+def train_run(
+    build_model: Callable[[], Model],
+    data: _Data,
+    run_speakers: Sequence[str],
+    run_dir: str | os.PathLike,
+    seed: int,
+    steps: int,
+    eval_every: int,
+    device: str | torch.device | None,
+    select: str = "l1",
+    progress: Progress | None = None,
+    label: str = "model",
+) -> tuple[Model, dict, Callable[[torch.Tensor], torch.Tensor]]:
     """Train (or resume) one model on ``run_speakers`` (a subset of data.speakers); returns (best model, info,
     style_of): ``style_of`` maps the styles of ``data``'s windows to the model's own style ids."""
     from ..dataset import PATSDataset
     from ..models import checkpoint
     from ..samplers import BalancedBatchSampler
+
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     single = list(run_speakers) != data.speakers
     if single:
-        train = PATSDataset(data.train.source, list(run_speakers), split="train", hop=5,
-                            modalities=(POSE, AUDIO), drop_joints="mixstage", audio=data.audio,
-                            stats=data.stats, in_memory=True, dtype="float32")
+        train = PATSDataset(
+            data.train.source,
+            list(run_speakers),
+            split="train",
+            hop=5,
+            modalities=(POSE, AUDIO),
+            drop_joints="mixstage",
+            audio=data.audio,
+            stats=data.stats,
+            in_memory=True,
+            dtype="float32",
+        )
     else:
         train = data.train
     bs = data.batch_size
-    sampler = BalancedBatchSampler(train, bs, seed=seed, num_replicas=distributed.world_size(),
-                                   rank=distributed.rank())
+    sampler = BalancedBatchSampler(train, bs, seed=seed, num_replicas=distributed.world_size(), rank=distributed.rank())
     per_epoch = len(sampler)
     model, state = _load_state(run_dir, device, select)
     if model is None:
         model = build_model()
-        state = {"step": 0, "best": None, "best_step": None, "history": [], "protocol": data.protocol,
-                 "dev_sign": "true"}
+        state = {
+            "step": 0,
+            "best": None,
+            "best_step": None,
+            "history": [],
+            "protocol": data.protocol,
+            "dev_sign": "true",
+        }
     else:
         assert state is not None  # a model loaded comes with its state
         if state.get("protocol", "paper") != data.protocol:
@@ -212,13 +249,28 @@ def train_run(build_model: Callable[[], Model], data: _Data, run_speakers: Seque
             state["step"] = step
             _save_state(run_dir, model, state)
             if progress:
-                progress({"event": "eval", "run": label, "step": step, "dev": dev, "select": select,
-                          "metric": SELECT_NAMES[select], "loss_rec": logs.get("loss_rec")})
+                progress(
+                    {
+                        "event": "eval",
+                        "run": label,
+                        "step": step,
+                        "dev": dev,
+                        "select": select,
+                        "metric": SELECT_NAMES[select],
+                        "loss_rec": logs.get("loss_rec"),
+                    }
+                )
     elapsed = time.perf_counter() - t0
     distributed.barrier()  # rank 0 has written best and last
     best_path = run_dir / ("best" if (run_dir / "best.json").is_file() else "last")
     best = checkpoint.load(best_path, device=device)
-    info = {"best_step": state["best_step"], "best_dev": state["best"], "select": select,
-            "history": state["history"], "checkpoint": str(best_path) + ".pt", "steps": step,
-            "train_seconds_this_call": elapsed}
+    info = {
+        "best_step": state["best_step"],
+        "best_dev": state["best"],
+        "select": select,
+        "history": state["history"],
+        "checkpoint": str(best_path) + ".pt",
+        "steps": step,
+        "train_seconds_this_call": elapsed,
+    }
     return best, info, style_of

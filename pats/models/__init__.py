@@ -7,6 +7,7 @@ inception-score speaker classifier, all built by name::
 
 See docs/models.md and pats/models/choices.py for the paper-vs-code choices.
 """
+
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
@@ -28,10 +29,17 @@ def _registry() -> dict[str, type[Trainable]]:
     from .classifier import SpeakerClassifier
     from .mixstage import CMixGAN, MixStAGE, StAGE
     from .s2g import Speech2Gesture
-    reg: dict[str, type[Trainable]] = {"mixstage": MixStAGE, "stage": StAGE, "cmixgan": CMixGAN,
-                                       "s2g": Speech2Gesture, "classifier": SpeakerClassifier}
+
+    reg: dict[str, type[Trainable]] = {
+        "mixstage": MixStAGE,
+        "stage": StAGE,
+        "cmixgan": CMixGAN,
+        "s2g": Speech2Gesture,
+        "classifier": SpeakerClassifier,
+    }
     try:
         from .munit import MUNIT
+
         reg["munit"] = MUNIT
     except ImportError:  # pragma: no cover
         pass
@@ -69,8 +77,15 @@ def config_for(name: str, preset: str = "cpu", official: bool = False, **setting
     return make(name, values)
 
 
-def build(name: str, preset: str = "cpu", n_speakers: int | None = None, seed: int = 0,
-          device: str | torch.device | None = None, official: bool = False, **settings: Any) -> Trainable:
+def build(
+    name: str,
+    preset: str = "cpu",
+    n_speakers: int | None = None,
+    seed: int = 0,
+    device: str | torch.device | None = None,
+    official: bool = False,
+    **settings: Any,
+) -> Trainable:
     """Build model ``name`` (one of MODELS) at ``preset`` ('paper' or 'cpu'), seeded: the same seed gives the
     same weights. ``official=True`` selects the official code's behaviour for every paper-vs-code choice;
     any setting of the model's config (pats/models/config.py: width, M, gan, ...) may be given directly; one the
@@ -95,8 +110,11 @@ def build(name: str, preset: str = "cpu", n_speakers: int | None = None, seed: i
 
 def count_parameters(model: torch.nn.Module, prefix: str | None = None, trainable: bool = True) -> int:
     """Parameters of ``model`` (those under ``prefix``; only trainable ones unless ``trainable=False``)."""
-    return sum(p.numel() for n, p in model.named_parameters()
-               if (prefix is None or n.startswith(prefix)) and (p.requires_grad or not trainable))
+    return sum(
+        p.numel()
+        for n, p in model.named_parameters()
+        if (prefix is None or n.startswith(prefix)) and (p.requires_grad or not trainable)
+    )
 
 
 __all__ = ["build", "PRESETS", "MODELS", "count_parameters", "config_for", "CONFIGS"]

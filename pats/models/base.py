@@ -1,4 +1,5 @@
 """The shared GAN training step: generator and discriminator updates, loss weights, schedules, clipping."""
+
 from __future__ import annotations
 
 from typing import Any, cast
@@ -12,8 +13,9 @@ from .config import AUDIO_KEY, POSE_KEY, GANConfig, TrainConfig
 __all__ = ["AUDIO_KEY", "POSE_KEY", "GANModel", "Trainable", "gan_lambda", "gan_loss", "velocity_ch"]
 
 
-def gan_loss(kind: str, scores: torch.Tensor | list[torch.Tensor] | tuple[torch.Tensor, ...],
-             target: float) -> torch.Tensor:
+def gan_loss(
+    kind: str, scores: torch.Tensor | list[torch.Tensor] | tuple[torch.Tensor, ...], target: float
+) -> torch.Tensor:
     """The GAN loss of discriminator ``scores`` against ``target`` (1 real, 0 fake): 'log', 'l1' or 'lsgan'."""
     if isinstance(scores, (list, tuple)):  # multi-scale D: the sum of the per-scale losses (as MUNIT)
         return cast(torch.Tensor, sum(gan_loss(kind, s, target) for s in scores))

@@ -3,6 +3,7 @@
 All blocks take explicit channel widths so that a preset can scale every width together.
 Tensors are channel-first inside the blocks: pose (B, C, T), audio spectrogram (B, 1, T_a, F).
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Sequence
@@ -15,9 +16,19 @@ import torch.nn.functional as F
 class ConvNormAct(nn.Module):
     """Conv -> norm -> activation (the official ``ConvNormRelu``). ``downsample`` selects k4 s2; padding int((k - s) / 2)."""
 
-    def __init__(self, cin: int, cout: int, dim: int = 1, kernel: int | tuple[int, ...] = 3, stride: int = 1,
-                 padding: int | tuple[int, ...] | None = None, groups: int = 1, downsample: bool = False,
-                 norm: str | None = "bn", act: str | None = "lrelu") -> None:
+    def __init__(
+        self,
+        cin: int,
+        cout: int,
+        dim: int = 1,
+        kernel: int | tuple[int, ...] = 3,
+        stride: int = 1,
+        padding: int | tuple[int, ...] | None = None,
+        groups: int = 1,
+        downsample: bool = False,
+        norm: str | None = "bn",
+        act: str | None = "lrelu",
+    ) -> None:
         super().__init__()
         if downsample:
             kernel, stride = 4, 2
@@ -61,8 +72,9 @@ class AudioEncoder(nn.Module):
     Works for any T_a (64 resampled/strided rows, or the 427 rows of the "time" alignment).
     """
 
-    def __init__(self, widths: Sequence[int] = (64, 128, 256), out_channels: int = 256, n_mels: int = 64,
-                 layer8: str = "wide") -> None:
+    def __init__(
+        self, widths: Sequence[int] = (64, 128, 256), out_channels: int = 256, n_mels: int = 64, layer8: str = "wide"
+    ) -> None:
         super().__init__()
         if layer8 not in AUDIO_LAYER8:
             raise ValueError(f"audio_layer8: one of {AUDIO_LAYER8}, not {layer8!r}")
@@ -70,9 +82,12 @@ class AudioEncoder(nn.Module):
         kf = n_mels // 8
         pad_f = (kf - 1) // 2 if layer8 == "wide" else 0
         self.net = nn.Sequential(
-            ConvNormAct(1, a, 2), ConvNormAct(a, a, 2, downsample=True),
-            ConvNormAct(a, b, 2), ConvNormAct(b, b, 2, downsample=True),
-            ConvNormAct(b, c, 2), ConvNormAct(c, c, 2, downsample=True),
+            ConvNormAct(1, a, 2),
+            ConvNormAct(a, a, 2, downsample=True),
+            ConvNormAct(a, b, 2),
+            ConvNormAct(b, b, 2, downsample=True),
+            ConvNormAct(b, c, 2),
+            ConvNormAct(c, c, 2, downsample=True),
             ConvNormAct(c, c, 2),
             ConvNormAct(c, out_channels, 2, kernel=(3, kf), padding=(1, pad_f)),
         )
@@ -109,8 +124,8 @@ class UNet1D(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """(B, C, T) -> (B, C, T), T a multiple of 2 ** depth."""
-        if x.shape[-1] % (2 ** self.depth):
-            raise ValueError(f"UNet1D: length {x.shape[-1]} is not a multiple of {2 ** self.depth}")
+        if x.shape[-1] % (2**self.depth):
+            raise ValueError(f"UNet1D: length {x.shape[-1]} is not a multiple of {2**self.depth}")
         x = self.pre(x)
         skips = [x]
         for d in self.down:
@@ -126,8 +141,9 @@ class UNet1D(nn.Module):
 class PoseStyleEncoder(nn.Module):
     """E_p^s (paper Sec. 4.3): conv stack to N logits (BN + LReLU on the last layer too, as the code), mean over time."""
 
-    def __init__(self, in_feats: int = 96, n_speakers: int = 8,
-                 widths: Sequence[int] = (64, 64, 128, 128, 256, 256)) -> None:
+    def __init__(
+        self, in_feats: int = 96, n_speakers: int = 8, widths: Sequence[int] = (64, 64, 128, 128, 256, 256)
+    ) -> None:
         super().__init__()
         chans = (in_feats,) + tuple(widths) + (n_speakers,)
         layers = [ConvNormAct(chans[0], chans[1])]
@@ -145,8 +161,9 @@ class ClusterClassifier(nn.Module):
     def __init__(self, in_channels: int = 266, channels: int = 256, n_clusters: int = 8, n_layers: int = 6) -> None:
         super().__init__()
         chans = (in_channels,) + (channels,) * n_layers
-        self.net = nn.Sequential(*[ConvNormAct(i, o) for i, o in zip(chans[:-1], chans[1:])],
-                                 nn.Conv1d(channels, n_clusters, 1))
+        self.net = nn.Sequential(
+            *[ConvNormAct(i, o) for i, o in zip(chans[:-1], chans[1:])], nn.Conv1d(channels, n_clusters, 1)
+        )
 
     def forward(self, z: torch.Tensor) -> torch.Tensor:
         """(B, in_channels, T) -> mixture logits (B, n_clusters, T)."""
@@ -159,13 +176,16 @@ class SubGenerators(nn.Module):
     Input (B, C_in, T); returns (B, M, out_feats, T), one output per sub-generator.
     """
 
-    def __init__(self, in_channels: int = 266, channels: int = 256, out_feats: int = 96, n_gen: int = 8,
-                 n_layers: int = 4) -> None:
+    def __init__(
+        self, in_channels: int = 266, channels: int = 256, out_feats: int = 96, n_gen: int = 8, n_layers: int = 4
+    ) -> None:
         super().__init__()
         self.m, self.out_feats = n_gen, out_feats
         chans = (in_channels,) + (channels,) * n_layers
-        self.net = nn.Sequential(*[ConvNormAct(i * n_gen, o * n_gen, groups=n_gen) for i, o in zip(chans[:-1], chans[1:])],
-                                 nn.Conv1d(channels * n_gen, out_feats * n_gen, 1, groups=n_gen))
+        self.net = nn.Sequential(
+            *[ConvNormAct(i * n_gen, o * n_gen, groups=n_gen) for i, o in zip(chans[:-1], chans[1:])],
+            nn.Conv1d(channels * n_gen, out_feats * n_gen, 1, groups=n_gen),
+        )
 
     def forward(self, z: torch.Tensor) -> torch.Tensor:
         """(B, in_channels, T) -> (B, n_gen, out_feats, T)."""
@@ -179,7 +199,8 @@ class PatchDiscriminator(nn.Module):
     def __init__(self, in_feats: int = 96, ndf: int = 64) -> None:
         super().__init__()
         self.net = nn.Sequential(
-            nn.Conv1d(in_feats, ndf, 4, 2, 1), nn.LeakyReLU(0.2),
+            nn.Conv1d(in_feats, ndf, 4, 2, 1),
+            nn.LeakyReLU(0.2),
             ConvNormAct(ndf, 2 * ndf, kernel=4, stride=2, padding=1),
             ConvNormAct(2 * ndf, 4 * ndf, kernel=4, stride=1, padding=1),
             nn.Conv1d(4 * ndf, 1, 4, 1, 0),

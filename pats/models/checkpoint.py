@@ -1,6 +1,7 @@
 """Checkpoints without pickled code: ``<path>.pt`` is a plain dict of tensors written by ``torch.save`` and read
 with ``torch.load(weights_only=True)``; ``<path>.json`` holds the model name and its full config. Weights include the buffers (BN statistics, the
 iteration counters) and the model's RNG state; the optimiser states are not saved."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -36,8 +37,14 @@ def save(model: Trainable, path: str | Path, extra: dict[str, Any] | None = None
     with atomic.replacing(pt) as tmp:
         torch.save(state, tmp)
     cfg = model.config.to_dict()
-    atomic.write_text(json.dumps({"format": "pats.models/1", "name": model.name, "config": cfg,
-                                  "extra": extra or {}}, indent=1, sort_keys=True), js)
+    atomic.write_text(
+        json.dumps(
+            {"format": "pats.models/1", "name": model.name, "config": cfg, "extra": extra or {}},
+            indent=1,
+            sort_keys=True,
+        ),
+        js,
+    )
     return pt, js
 
 
@@ -57,6 +64,7 @@ def _settings(name: str, stored: dict[str, Any]) -> dict[str, Any]:
 def load(path: str | Path, device: str | torch.device | None = None) -> Trainable:
     """Rebuild the model from the JSON config and load the tensors (no code is unpickled)."""
     from . import _registry
+
     pt, js = _paths(path)
     meta = json.loads(js.read_text())
     name = meta["name"]

@@ -1,5 +1,6 @@
 """The inception-score speaker classifier ``StyleClassifier_G`` (paper Sec. 5.2; the official src/model/style_classifier.py): 6 k4 s2 ConvNormAct (ReLU) layers,
 (B, 64, 96) -> (B, n_speakers) logits; CrossEntropy, Adam 1e-4."""
+
 from __future__ import annotations
 
 from typing import Any
@@ -23,8 +24,9 @@ class SpeakerClassifier(Trainable):
         cfg = ClassifierConfig() if config is None else config
         self._setup(cfg)
         chans = (cfg.in_feats,) + tuple(cfg.widths)
-        layers: list[nn.Module] = [ConvNormAct(i, o, downsample=True, act="relu")
-                                   for i, o in zip(chans[:-1], chans[1:])]
+        layers: list[nn.Module] = [
+            ConvNormAct(i, o, downsample=True, act="relu") for i, o in zip(chans[:-1], chans[1:])
+        ]
         if cfg.classifier_final_activation:
             layers.append(ConvNormAct(chans[-1], cfg.n_speakers, downsample=True, act="relu"))
         else:

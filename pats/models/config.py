@@ -7,6 +7,7 @@ Widths are written at the paper's size (scale 1); ``build`` scales every width f
 style, S2G's velocity discriminator, MUNIT's pose discriminator) is not a constructor argument, so asking
 for another value is an error rather than silently ignored.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -56,8 +57,9 @@ class TrainConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """Every field (fixed ones included) as JSON-ready values: tuples become lists."""
-        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
-                for f in dataclasses.fields(self)}
+        return {
+            f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v) for f in dataclasses.fields(self)
+        }
 
 
 @dataclass(frozen=True)
@@ -175,8 +177,9 @@ class ClassifierConfig(TrainConfig):
     classifier_final_activation: bool = True
 
 
-CONFIGS: dict[str, type[TrainConfig]] = {c.model: c for c in (MixStAGEConfig, StAGEConfig, CMixGANConfig,
-                                                               S2GConfig, MUNITConfig, ClassifierConfig)}
+CONFIGS: dict[str, type[TrainConfig]] = {
+    c.model: c for c in (MixStAGEConfig, StAGEConfig, CMixGANConfig, S2GConfig, MUNITConfig, ClassifierConfig)
+}
 
 
 def settable(name: str) -> tuple[str, ...]:
@@ -194,12 +197,16 @@ def make(name: str, settings: dict[str, Any]) -> TrainConfig:
     fixed one asked for at another value (the fixed value itself is accepted: ``n_speakers=1`` for CMix-GAN)."""
     cls = CONFIGS[name]
     fixed = {f.name: f.default for f in dataclasses.fields(cls) if not f.init}
-    values: dict[str, Any] = {k: (tuple(v) if isinstance(v, list) else v) for k, v in settings.items()
-                              if not (k in fixed and v == fixed[k])}
+    values: dict[str, Any] = {
+        k: (tuple(v) if isinstance(v, list) else v) for k, v in settings.items() if not (k in fixed and v == fixed[k])
+    }
     allowed = settable(name)
     unknown = sorted(set(values) - set(allowed))
     if unknown:
         why = "; ".join(f"{k} is fixed at {fixed[k]!r}" for k in unknown if k in fixed)
-        raise ValueError(f"{name} has no setting {', '.join(unknown)}" + (f" ({why})" if why else "")
-                         + f"; its settings: {', '.join(allowed)}")
+        raise ValueError(
+            f"{name} has no setting {', '.join(unknown)}"
+            + (f" ({why})" if why else "")
+            + f"; its settings: {', '.join(allowed)}"
+        )
     return cls(**values)

@@ -1,4 +1,5 @@
 """Mix-StAGE (paper Sec. 4), StAGE (M = 1) and CMix-GAN (no style, one speaker) (paper Sec. 5.1)."""
+
 from __future__ import annotations
 
 from typing import Any, cast
@@ -62,8 +63,9 @@ class MixStAGE(GANModel):
             v = self.S(s).transpose(1, 2)
         return v
 
-    def _decode(self, content: torch.Tensor, style_vec: torch.Tensor | None, phi: torch.Tensor | None = None
-                ) -> tuple[torch.Tensor, torch.Tensor]:
+    def _decode(
+        self, content: torch.Tensor, style_vec: torch.Tensor | None, phi: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """content (B, C, T) -> (Y_hat (B, T, F), H logits (B, M, T)); phi (B, M, T) overrides softmax(H)."""
         z = self.unet(content)
         if style_vec is not None:
@@ -75,8 +77,9 @@ class MixStAGE(GANModel):
         y = (phi[:, :, None, :] * outs).sum(1)
         return y.transpose(1, 2), logits
 
-    def _train_style(self, pose: torch.Tensor, style: torch.Tensor | None
-                     ) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+    def _train_style(
+        self, pose: torch.Tensor, style: torch.Tensor | None
+    ) -> tuple[torch.Tensor | None, torch.Tensor | None]:
         """The training-time style (B, D, T) and E_p^s's logits of ``pose`` (B, N); (None, None) without style."""
         if not self.use_style:
             return None, None
@@ -98,8 +101,10 @@ class MixStAGE(GANModel):
         priors = getattr(self, "priors", None)  # a plain attribute (pats.models.priors.Priors), not a module
         if priors is not None:
             return priors(pose).to(pose.device)
-        raise ValueError("Mix-StAGE with M > 1 needs per-frame k-means labels: batch['cluster'] (B, T) "
-                         "(pats.models.priors.Priors.labels) or model.priors = callable(pose) -> labels")
+        raise ValueError(
+            "Mix-StAGE with M > 1 needs per-frame k-means labels: batch['cluster'] (B, T) "
+            "(pats.models.priors.Priors.labels) or model.priors = callable(pose) -> labels"
+        )
 
     def _train_mixture(self, batch: dict[str, Any], pose: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
         """The k-means labels (B, T) and the training-time phi: one-hot of them ('onehot'), None ('soft')."""
@@ -160,8 +165,9 @@ class MixStAGE(GANModel):
 
     # --- inference --------------------------------------------------------------------------------
     @torch.no_grad()
-    def generate(self, audio: torch.Tensor, style: Any = None, n_frames: int | None = None, return_phi: bool = False
-                 ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
+    def generate(
+        self, audio: torch.Tensor, style: Any = None, n_frames: int | None = None, return_phi: bool = False
+    ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
         """audio (B, T_a, n_mels) -> pose (B, T, F) in z-space, style = S[style] (style preservation with the
         speaker's own id, transfer with another's). style: int, (B,) or (B, T) ids, or (B, N) float weights."""
         was = self.training
@@ -189,6 +195,7 @@ class StAGE(MixStAGE):
 
 class CMixGAN(MixStAGE):
     """Mix-StAGE without S, E_p^s, the style channels and L_id; one model per speaker (paper Sec. 5.1)."""
+
     name = "cmixgan"
 
     Config = CMixGANConfig

@@ -14,6 +14,7 @@ the loss functions retained"; the adaptation below is ours (docs/models.md):
 - Inference: the style code is E_s(a pose sequence of the target speaker), or for an int speaker id the
   running mean of E_s over that speaker's training windows (buffer ``speaker_codes``).
 """
+
 from __future__ import annotations
 
 from typing import Any, cast
@@ -100,8 +101,9 @@ class StyleEncoder(nn.Module):
 class Decoder(nn.Module):
     """MUNIT's decoder: AdaIN residual blocks (parameters from an MLP on the style code), ``n_up`` x2 upsamplings."""
 
-    def __init__(self, dim: int, out_feats: int = 96, style_dim: int = 8, mlp_dim: int = 256, n_up: int = 2,
-                 n_res: int = 4) -> None:
+    def __init__(
+        self, dim: int, out_feats: int = 96, style_dim: int = 8, mlp_dim: int = 256, n_up: int = 2, n_res: int = 4
+    ) -> None:
         super().__init__()
         self.res = nn.ModuleList([ResBlock(dim, "adain") for _ in range(n_res)])
         ups: list[nn.Module] = []
@@ -111,8 +113,9 @@ class Decoder(nn.Module):
         ups.append(_conv(dim, out_feats, 7, norm=None, act=None))
         self.up = nn.Sequential(*ups)
         n_ad = sum(_n_adain(r) for r in self.res)
-        self.mlp = nn.Sequential(nn.Linear(style_dim, mlp_dim), nn.ReLU(), nn.Linear(mlp_dim, mlp_dim), nn.ReLU(),
-                                 nn.Linear(mlp_dim, n_ad))
+        self.mlp = nn.Sequential(
+            nn.Linear(style_dim, mlp_dim), nn.ReLU(), nn.Linear(mlp_dim, mlp_dim), nn.ReLU(), nn.Linear(mlp_dim, n_ad)
+        )
 
     def forward(self, content: torch.Tensor, style: torch.Tensor) -> torch.Tensor:
         """content (B, dim, T), style code (B, style_dim) -> pose (B, out_feats, T * 2 ** n_up)."""
@@ -120,7 +123,7 @@ class Decoder(nn.Module):
         i = 0
         for r in self.res:
             n = _n_adain(r)
-            r.params = p[:, i:i + n]
+            r.params = p[:, i : i + n]
             i += n
         x = content
         for r in self.res:
@@ -226,9 +229,9 @@ class MUNIT(GANModel):
                 self.speaker_codes.copy_(torch.where((n > 0)[:, None], upd, self.speaker_codes))
                 self.speaker_counts.copy_(total.clamp(max=1000))  # a running mean over the latest ~1000 windows
         s_r = self._rand_style(B, pose)
-        y_ap = self.dec(c_a, s_p)           # audio -> pose with the pose's own style (paired)
-        y_pp = self.dec(c_p, s_p)           # pose -> pose
-        y_ar = self.dec(c_a, s_r)           # audio -> pose with a random style (the GAN input)
+        y_ap = self.dec(c_a, s_p)  # audio -> pose with the pose's own style (paired)
+        y_pp = self.dec(c_p, s_p)  # pose -> pose
+        y_ar = self.dec(c_a, s_r)  # audio -> pose with a random style (the GAN input)
         terms = {
             "rec": cfg.recon_x_w * (y_ap - y).abs().mean(),
             "recon_x": cfg.recon_x_w * (y_pp - y).abs().mean(),

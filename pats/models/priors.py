@@ -12,6 +12,7 @@ The k-means caches of the official code (Mix-StAGE's ``preprocessing/kmeans/<spe
 ``KMeans`` defaults to ``feats=['pose', 'velocity']``) hold ``centers/8_pose_velocity_0_7_8_9_pose_normalize``,
 (8, 192): ``read_priors`` reads them with the features their key names, so their labels are the official ones.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -83,9 +84,11 @@ def parse_key(name: str) -> tuple[int, tuple[str, ...], tuple[int, ...], str]:
     m = _KEY.match(name)
     feats = tuple(m.group(2).split("_")) if m else ()
     if m is None or not all(f in FEATURE_WIDTH for f in feats):
-        raise ValueError(f"{name!r} is not a k-means centres key of the form "
-                         "centers/<M>_<features>_<joints>_<pose key> "
-                         f"(features: {', '.join(FEATURE_WIDTH)})")
+        raise ValueError(
+            f"{name!r} is not a k-means centres key of the form "
+            "centers/<M>_<features>_<joints>_<pose key> "
+            f"(features: {', '.join(FEATURE_WIDTH)})"
+        )
     pose_key = m.group(4).replace("_", "/", 1)
     return int(m.group(1)), feats, tuple(int(j) for j in m.group(3).split("_")), pose_key
 
@@ -107,8 +110,14 @@ class Priors:
     key). `name` names the centres in errors (`read_priors`: file and key).
     """
 
-    def __init__(self, centers: npt.ArrayLike, mean: npt.ArrayLike | None = None, std: npt.ArrayLike | None = None,
-                 feats: Iterable[str] = FEATS, name: str | None = None) -> None:
+    def __init__(
+        self,
+        centers: npt.ArrayLike,
+        mean: npt.ArrayLike | None = None,
+        std: npt.ArrayLike | None = None,
+        feats: Iterable[str] = FEATS,
+        name: str | None = None,
+    ) -> None:
         self.centers = np.asarray(centers, dtype=np.float64)
         what = f"k-means centres {name}" if name else "k-means centres"
         if self.centers.ndim != 2 or not len(self.centers):
@@ -131,11 +140,18 @@ class Priors:
         what = f"k-means centres {self.name}" if self.name else "k-means centres"
         per = sum(FEATURE_WIDTH[f] for f in self.feats)
         fits = [f for f in (FEATS, OFFICIAL_FEATS, ("pose",)) if width(f, n_pose) == W]
-        hint = (f"; {W} is {'+'.join(fits[0])} of {n_pose} columns: Priors(centers, feats={fits[0]}) (read_priors "
-                "takes the features from the cache's key)") if fits else \
-            f"; the centres fit poses of {W / per:g} columns with {'+'.join(self.feats)}"
-        raise ValueError(f"{what} are {W} wide, but {'+'.join(self.feats)} features of poses of {n_pose} columns "
-                         f"are {want} wide{hint}")
+        hint = (
+            (
+                f"; {W} is {'+'.join(fits[0])} of {n_pose} columns: Priors(centers, feats={fits[0]}) (read_priors "
+                "takes the features from the cache's key)"
+            )
+            if fits
+            else f"; the centres fit poses of {W / per:g} columns with {'+'.join(self.feats)}"
+        )
+        raise ValueError(
+            f"{what} are {W} wide, but {'+'.join(self.feats)} features of poses of {n_pose} columns "
+            f"are {want} wide{hint}"
+        )
 
     def labels(self, pose: npt.ArrayLike | torch.Tensor) -> np.ndarray:
         """raw pose (B, T, F) -> (B, T) int64: nearest centre by squared Euclidean distance."""
@@ -146,12 +162,13 @@ class Priors:
             raise ValueError(f"pose: expected (B, T, F) or (T, F), got shape {p.shape}")
         self._check(p.shape[-1])
         f = features(p, self.feats)
-        d = (f ** 2).sum(1)[:, None] - 2 * f @ self.centers.T + (self.centers ** 2).sum(1)[None]
+        d = (f**2).sum(1)[:, None] - 2 * f @ self.centers.T + (self.centers**2).sum(1)[None]
         return d.argmin(1).reshape(p.shape[:2]).astype(np.int64)
 
     def __call__(self, pose_z: torch.Tensor) -> torch.Tensor:
         """z-space pose (torch, B x T x 96) -> labels tensor: for ``model.priors`` (needs mean/std)."""
         import torch
+
         p = pose_z.detach().cpu().numpy().astype(np.float64)
         if self.mean is not None:
             p = p * np.asarray(self.std) + np.asarray(self.mean)
@@ -171,8 +188,9 @@ def read_priors(path: str | os.PathLike[str], M: int | None = None, key_name: st
     try:
         with h5py.File(path, "r") as f:
             names: list[str] = []
-            f.visititems(lambda n, o: names.append(n)
-                         if isinstance(o, h5py.Dataset) and n.startswith("centers/") else None)
+            f.visititems(
+                lambda n, o: names.append(n) if isinstance(o, h5py.Dataset) and n.startswith("centers/") else None
+            )
             if key_name is not None:
                 chosen = key_name if key_name.startswith("centers/") else f"centers/{key_name}"
                 if chosen not in names:
@@ -180,8 +198,10 @@ def read_priors(path: str | os.PathLike[str], M: int | None = None, key_name: st
             else:
                 fits = [n for n in names if M is None or n.startswith(f"centers/{M}_")]
                 if len(fits) != 1:
-                    raise ValueError(f"{path}: {len(fits)} k-means keys{f' with M = {M}' if M else ''} "
-                                     f"({', '.join(names) or 'none'}): name one (key_name=)")
+                    raise ValueError(
+                        f"{path}: {len(fits)} k-means keys{f' with M = {M}' if M else ''} "
+                        f"({', '.join(names) or 'none'}): name one (key_name=)"
+                    )
                 chosen = fits[0]
             centers = f[chosen][()]
     except OSError as exc:
@@ -192,10 +212,12 @@ def read_priors(path: str | os.PathLike[str], M: int | None = None, key_name: st
     return Priors(centers, feats=feats, name=f"{path}:{chosen}")
 
 
-def fit(windows: Iterable[npt.ArrayLike], M: int = 8, seed: int = 0, batch: int = 32, feats: Sequence[str] = FEATS
-        ) -> np.ndarray:
+def fit(
+    windows: Iterable[npt.ArrayLike], M: int = 8, seed: int = 0, batch: int = 32, feats: Sequence[str] = FEATS
+) -> np.ndarray:
     """One pass of MiniBatchKMeans.partial_fit over an iterable of (T, 96) raw windows, ``batch`` at a time."""
     from sklearn.cluster import MiniBatchKMeans
+
     km = MiniBatchKMeans(n_clusters=M, random_state=seed, n_init=3)
     buf: list[np.ndarray] = []
     n = 0
@@ -213,18 +235,30 @@ def fit(windows: Iterable[npt.ArrayLike], M: int = 8, seed: int = 0, batch: int 
     return km.cluster_centers_
 
 
-def compute_priors(source: str | os.PathLike[str] | Source, speakers: str | Iterable[str], M: int = 8, seed: int = 0,
-                   split: str | Iterable[str] | None = "train", window: int = 64, hop: int = 5,
-                   cache_dir: str | os.PathLike[str] | None = None, refresh: bool = False,
-                   feats: Iterable[str] = FEATS) -> Priors:
+def compute_priors(
+    source: str | os.PathLike[str] | Source,
+    speakers: str | Iterable[str],
+    M: int = 8,
+    seed: int = 0,
+    split: str | Iterable[str] | None = "train",
+    window: int = 64,
+    hop: int = 5,
+    cache_dir: str | os.PathLike[str] | None = None,
+    refresh: bool = False,
+    feats: Iterable[str] = FEATS,
+) -> Priors:
     """Fit (or load the cached) k-means centres of ``speakers``' training windows on ``feats``. ``cache_dir``
     defaults to the corpus folder (``source`` a path, or an object with ``.path``); the file is
     ``kmeans/<speakers>.h5``, which may be a released one (``feats=OFFICIAL_FEATS`` reads its centres)."""
     import h5py
 
     from ..dataset import PATSDataset
-    root = cache_dir if cache_dir is not None else (getattr(source, "path", None) or
-                                                    (source if isinstance(source, (str, os.PathLike)) else None))
+
+    root = (
+        cache_dir
+        if cache_dir is not None
+        else (getattr(source, "path", None) or (source if isinstance(source, (str, os.PathLike)) else None))
+    )
     speakers = [speakers] if isinstance(speakers, str) else list(speakers)
     path = cache_file(root, speakers) if root is not None else None
     feats = tuple(feats)
@@ -233,8 +267,16 @@ def compute_priors(source: str | os.PathLike[str] | Source, speakers: str | Iter
         with h5py.File(path, "r") as f:
             if k in f:
                 return Priors(f[k][()], feats=feats, name=f"{path}:{k}")
-    ds = PATSDataset(source, speakers, split=split, modalities=(POSE_KEY,), window=window, hop=hop,
-                     drop_joints="mixstage", stats=None)
+    ds = PATSDataset(
+        source,
+        speakers,
+        split=split,
+        modalities=(POSE_KEY,),
+        window=window,
+        hop=hop,
+        drop_joints="mixstage",
+        stats=None,
+    )
     centers = fit((ds[i][POSE_KEY] for i in range(len(ds))), M=M, seed=seed, feats=feats)
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -245,6 +287,14 @@ def compute_priors(source: str | os.PathLike[str] | Source, speakers: str | Iter
                 if k in f:
                     del f[k]
                 d = f.create_dataset(k, data=centers)
-                d.attrs.update({"seed": seed, "n_windows": len(ds), "split": str(split), "hop": hop,
-                                "speakers": "_".join(speakers), "feats": ",".join(feats)})
+                d.attrs.update(
+                    {
+                        "seed": seed,
+                        "n_windows": len(ds),
+                        "split": str(split),
+                        "hop": hop,
+                        "speakers": "_".join(speakers),
+                        "feats": ",".join(feats),
+                    }
+                )
     return Priors(centers, feats=feats, name=f"{path}:{k}" if path is not None else k)

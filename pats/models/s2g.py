@@ -1,5 +1,6 @@
 """Speech2Gesture (Ginosar et al. 2019; the PyTorch port in the official src/model/speech2gesture.py): audio encoder -> 1-D U-Net ->
 4 conv decoder -> 1x1 to pose; L1 + adversarial loss on pose velocities; one model per speaker."""
+
 from __future__ import annotations
 
 from typing import Any

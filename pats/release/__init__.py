@@ -28,6 +28,7 @@ with h5py, and its pickled `Word` column with a restricted unpickler that runs n
 for float32; `write_release` writes a corpus (or a release) back in the released layout, `text/meta`
 included, without PyTables.
 """
+
 from __future__ import annotations
 
 from .export import ExportSummary, export_rows, timestamp, write_release
@@ -64,8 +65,24 @@ from .textmeta import (  # noqa: F401  (re-exported)
 )
 
 __all__ = [
-    "Release", "ReleaseError", "UnsafePickleError", "ExportSummary", "import_release", "write_release",
-    "read_meta", "write_meta", "read_missing", "unpickle_words", "pickle_words", "timestamp",
-    "RELEASE_COLUMNS", "RELEASE_KEYS", "RELEASE_DTYPES", "IMPORT_PARAMS", "IMPORT_PARAMS_FLOAT32", "ARRAY_KEYS",
-    "default_index_dir", "export_rows",
+    "Release",
+    "ReleaseError",
+    "UnsafePickleError",
+    "ExportSummary",
+    "import_release",
+    "write_release",
+    "read_meta",
+    "write_meta",
+    "read_missing",
+    "unpickle_words",
+    "pickle_words",
+    "timestamp",
+    "RELEASE_COLUMNS",
+    "RELEASE_KEYS",
+    "RELEASE_DTYPES",
+    "IMPORT_PARAMS",
+    "IMPORT_PARAMS_FLOAT32",
+    "ARRAY_KEYS",
+    "default_index_dir",
+    "export_rows",
 ]

@@ -1,4 +1,5 @@
 """A corpus (or a release) written in the released PATS layout: `write_release`."""
+
 from __future__ import annotations
 
 import os
@@ -37,6 +38,7 @@ from .textmeta import META, pytables_group, write_meta
 # Export: a corpus (or a release) in the released layout.
 # --------------------------------------------------------------------------------------------------------
 
+
 @dataclass
 class ExportSummary:
     """What `write_release` wrote."""
@@ -55,8 +57,11 @@ class ExportSummary:
         ]
 
 
-def export_rows(source: Corpus | Release | str | os.PathLike, speakers: str | Iterable[str] | None,
-                error: type[Exception] = ReleaseError) -> tuple[Corpus | Release, pd.DataFrame]:
+def export_rows(
+    source: Corpus | Release | str | os.PathLike,
+    speakers: str | Iterable[str] | None,
+    error: type[Exception] = ReleaseError,
+) -> tuple[Corpus | Release, pd.DataFrame]:
     """The source to export (a Corpus or Release, or the folder of either) and its usable manifest rows of
     `speakers` (None or "all": every speaker); `error` names a speaker the source does not hold."""
     if not isinstance(source, (Corpus, Release)):
@@ -68,8 +73,10 @@ def export_rows(source: Corpus | Release | str | os.PathLike, speakers: str | It
     if wanted is not None:
         unknown = sorted(wanted - set(m["speaker"]))
         if unknown:
-            raise error(f"no interval of speaker {', '.join(map(repr, unknown))} to export; the source has "
-                        f"{', '.join(sorted(set(m['speaker'])))}")
+            raise error(
+                f"no interval of speaker {', '.join(map(repr, unknown))} to export; the source has "
+                f"{', '.join(sorted(set(m['speaker'])))}"
+            )
         m = m[m["speaker"].isin(wanted)]
     return source, m
 
@@ -119,8 +126,11 @@ def _table_row(row: pd.Series, orig: dict | None) -> dict[str, str]:
     # keep the table's strings only in the two-token PATS form and where they still say the same times
     keep_times = all(len(str(orig.get(k, "")).split()) == 2 for k in ("start_time", "end_time"))
     try:
-        keep_times = keep_times and abs(parse_time(orig["start_time"]) - start) < 1e-6 \
+        keep_times = (
+            keep_times
+            and abs(parse_time(orig["start_time"]) - start) < 1e-6
             and abs(parse_time(orig["end_time"]) - end) < 1e-6
+        )
     except ValueError:
         keep_times = False
     delta = orig.get("delta_time", "")
@@ -140,8 +150,9 @@ def _table_row(row: pd.Series, orig: dict | None) -> dict[str, str]:
     }
 
 
-def _release_arrays(source: Corpus | Release, interval_id: str, keys: list[str],
-                    released: dict | None = None) -> tuple[dict[str, np.ndarray], pd.DataFrame | None]:
+def _release_arrays(
+    source: Corpus | Release, interval_id: str, keys: list[str], released: dict | None = None
+) -> tuple[dict[str, np.ndarray], pd.DataFrame | None]:
     arrays: dict[str, np.ndarray] = {}
     words: pd.DataFrame | None = None
     released = released or {}
@@ -152,9 +163,13 @@ def _release_arrays(source: Corpus | Release, interval_id: str, keys: list[str],
                 words = source.meta(interval_id)
             else:
                 w = source.words(interval_id)
-                words = pd.DataFrame({"Word": [str(x) for x in w["word"]],
-                                      "start_frame": w["start_frame"].astype(np.float64),
-                                      "end_frame": w["end_frame"].astype(np.float64)})
+                words = pd.DataFrame(
+                    {
+                        "Word": [str(x) for x in w["word"]],
+                        "start_frame": w["start_frame"].astype(np.float64),
+                        "end_frame": w["end_frame"].astype(np.float64),
+                    }
+                )
         elif isinstance(source, Release):
             arrays[key] = np.asarray(source.native(interval_id, key)).astype(RELEASE_DTYPES[key], copy=False)
         elif key == "audio/silence" and "silence" in released:
@@ -188,8 +203,9 @@ def _write_interval(path: Path, arrays: dict[str, np.ndarray], words: pd.DataFra
 
 def _write_missing(path: Path, ids: list[str]) -> None:
     with atomic.replacing(path) as tmp, h5py.File(tmp, "w") as h5:
-        h5.create_dataset(MISSING_KEY, data=np.array(ids, dtype=object), shape=(len(ids),),
-                          dtype=h5py.string_dtype("utf-8"))
+        h5.create_dataset(
+            MISSING_KEY, data=np.array(ids, dtype=object), shape=(len(ids),), dtype=h5py.string_dtype("utf-8")
+        )
 
 
 def _check_names(m: pd.DataFrame, table: Path) -> None:
@@ -202,9 +218,12 @@ def _check_names(m: pd.DataFrame, table: Path) -> None:
                 raise ReleaseError(f"{table}: row {row.row}: {exc}; nothing was exported") from None
 
 
-def write_release(source: Corpus | Release | str | os.PathLike, out: str | os.PathLike,
-                  speakers: str | Iterable[str] | None = None,
-                  progress: Callable[[int, int], None] | None = None) -> ExportSummary:
+def write_release(
+    source: Corpus | Release | str | os.PathLike,
+    out: str | os.PathLike,
+    speakers: str | Iterable[str] | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> ExportSummary:
     """Write `source` (a Corpus, a Release, or the folder of either) in the released PATS layout in `out`.
 
     Follows the compatibility checklist of the original loader (`chahuja/pats` `Data`):
@@ -230,12 +249,16 @@ def write_release(source: Corpus | Release | str | os.PathLike, out: str | os.Pa
     out = Path(out)
     bad = m[~m["split"].isin(SPLITS) & ~m["dataset"].isin(SPLITS)]
     if len(bad):
-        raise ReleaseError(f"interval {bad['interval_id'].iloc[0]!r} has split {bad['split'].iloc[0]!r}: the "
-                           f"released tables allow only {', '.join(SPLITS)} (run `pats split` first)")
+        raise ReleaseError(
+            f"interval {bad['interval_id'].iloc[0]!r} has split {bad['split'].iloc[0]!r}: the "
+            f"released tables allow only {', '.join(SPLITS)} (run `pats split` first)"
+        )
     _check_names(m, source.path / (shards.MANIFEST if isinstance(source, Corpus) else RELEASE_TABLE))
     plan = [(row, _keys_of(row)) for _, row in m.iterrows()]
-    written = sorted({k for _, keys in plan for k in keys}, key=lambda k: list(RELEASE_DTYPES).index(k)
-                     if k in RELEASE_DTYPES else len(RELEASE_DTYPES))
+    written = sorted(
+        {k for _, keys in plan for k in keys},
+        key=lambda k: list(RELEASE_DTYPES).index(k) if k in RELEASE_DTYPES else len(RELEASE_DTYPES),
+    )
     missing = [str(row["interval_id"]) for row, keys in plan if set(keys) != set(written)]
     originals, released = _original_fields(source, set(m["interval_id"]))
     try:
@@ -258,5 +281,4 @@ def write_release(source: Corpus | Release | str | os.PathLike, out: str | os.Pa
     for rows, name in ((main, RELEASE_TABLE), (transforms, TRANSFORMS_TABLE)):
         shards.write_csv_atomic(pd.DataFrame(rows, columns=list(RELEASE_COLUMNS)), out / name)
     _write_missing(out / MISSING_FILE, missing)
-    return ExportSummary(intervals=len(plan), missing=len(missing), keys=written,
-                         seconds=time.perf_counter() - t0)
+    return ExportSummary(intervals=len(plan), missing=len(missing), keys=written, seconds=time.perf_counter() - t0)

@@ -1,4 +1,5 @@
 """A released PATS folder into a corpus of shards: `import_release`."""
+
 from __future__ import annotations
 
 import hashlib
@@ -26,8 +27,10 @@ if TYPE_CHECKING:  # pats.ingest imports the audio stack (librosa); it is import
 # Import: a release into a corpus of shards.
 # --------------------------------------------------------------------------------------------------------
 
-def _group_arrays(source: Corpus | Release, interval_id: str, row: pd.Series,
-                  dtypes: dict[str, np.dtype]) -> dict[str, np.ndarray]:
+
+def _group_arrays(
+    source: Corpus | Release, interval_id: str, row: pd.Series, dtypes: dict[str, np.dtype]
+) -> dict[str, np.ndarray]:
     arrays = {}
     for group in shards.GROUPS:
         if int(row[f"{group}_length"]) > 0:
@@ -53,9 +56,13 @@ def _as_released(release: Release, interval_id: str) -> dict:
     return out
 
 
-def import_release(pats_dir: str | os.PathLike, out: str | os.PathLike,
-                   speakers: str | Iterable[str] | None = None,
-                   progress: Callable[[int, int], None] | None = None, float32: bool = False) -> Summary:
+def import_release(
+    pats_dir: str | os.PathLike,
+    out: str | os.PathLike,
+    speakers: str | Iterable[str] | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    float32: bool = False,
+) -> Summary:
     """A PATS release (or some of its speakers; None or "all" = every speaker of its tables) into a corpus.
 
     Writes `out` in the corpus layout of DATASET.md: `shards/NNNNN.h5` (one speaker per shard, in (video,
@@ -101,26 +108,47 @@ def import_release(pats_dir: str | os.PathLike, out: str | os.PathLike,
     by_row: dict[int, list[dict]] = {}
     for r in release.reject_list:
         by_row.setdefault(r.row, []).append(r.__dict__.copy())
-    digest = hashlib.sha256(json.dumps([params, declared, release.table.to_dict("records")], sort_keys=True,
-                                       default=str).encode()).hexdigest()[:32]
+    digest = hashlib.sha256(
+        json.dumps([params, declared, release.table.to_dict("records")], sort_keys=True, default=str).encode()
+    ).hexdigest()[:32]
     summary = Summary(rows=len(manifest))
     done, total = 0, len(readable)
     if progress:
         progress(done, total)
     rows = []
     for name, group in plan:
-        writer = shards.ShardWriter(shard_dir / name, {"plan_digest": f"{digest}-{name}", "params": params,
-                                                       "pats_version": __version__}, dtypes=declared)
+        writer = shards.ShardWriter(
+            shard_dir / name,
+            {"plan_digest": f"{digest}-{name}", "params": params, "pats_version": __version__},
+            dtypes=declared,
+        )
         try:
             for task in group:
                 row = manifest.loc[release._rows[task.interval_id]]
                 src = fields.loc[int(row["row"])]
-                record = {c: row[c] for c in ("row", "interval_id", "speaker", "video", "dataset", "split", "start",
-                                              "end", "duration", "status", "missing", "n_frames", "audio_sr")}
+                record = {
+                    c: row[c]
+                    for c in (
+                        "row",
+                        "interval_id",
+                        "speaker",
+                        "video",
+                        "dataset",
+                        "split",
+                        "start",
+                        "end",
+                        "duration",
+                        "status",
+                        "missing",
+                        "n_frames",
+                        "audio_sr",
+                    )
+                }
                 record = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in record.items()}
                 record["fps_source"] = None
-                record["sources"] = [{"role": "release", "path": row["shard"],
-                                      "crc32": file_digest(release.path / row["shard"])}]
+                record["sources"] = [
+                    {"role": "release", "path": row["shard"], "crc32": file_digest(release.path / row["shard"])}
+                ]
                 record["table_row"] = {c: src[c] for c in RELEASE_COLUMNS if c not in ("interval_id", "speaker")}
                 record["rejects"] = by_row.get(int(row["row"]), [])
                 record["release"] = _as_released(release, task.interval_id)
@@ -138,10 +166,18 @@ def import_release(pats_dir: str | os.PathLike, out: str | os.PathLike,
     rows += [r for r in manifest.to_dict("records") if r["status"] == "rejected"]
     for rec in rows:
         rec.pop("checksums", None)
-    manifest = write_corpus_files(out, rows, release.reject_list, Vocabulary([]), {
-        "source": "pats-release", "source_table": RELEASE_TABLE, "params": params, "dtypes": declared,
-        "shards": [name for name, _ in plan]})
+    manifest = write_corpus_files(
+        out,
+        rows,
+        release.reject_list,
+        Vocabulary([]),
+        {
+            "source": "pats-release",
+            "source_table": RELEASE_TABLE,
+            "params": params,
+            "dtypes": declared,
+            "shards": [name for name, _ in plan],
+        },
+    )
     summary.count(manifest, release.reject_list, t0)
     return summary
-
-

@@ -1,4 +1,5 @@
 """The released PATS layout's names, keys and dtypes, its interval tables, and its errors."""
+
 from __future__ import annotations
 
 import os
@@ -32,9 +33,15 @@ RELEASE_KEYS: dict[str, tuple[str, ...]] = {
 OPTIONAL_KEYS = ("text/bert", "text/w2v")
 #: dtypes written by `write_release`: those of the real release (float64, but `text/bert` float32; ints int64).
 RELEASE_DTYPES: dict[str, type] = {
-    "pose/data": np.float64, "pose/normalize": np.float64, "pose/confidence": np.float64,
-    "audio/log_mel_400": np.float64, "audio/log_mel_512": np.float64, "audio/silence": np.int64,
-    "text/tokens": np.int64, "text/bert": np.float32, "text/w2v": np.float64,
+    "pose/data": np.float64,
+    "pose/normalize": np.float64,
+    "pose/confidence": np.float64,
+    "audio/log_mel_400": np.float64,
+    "audio/log_mel_512": np.float64,
+    "audio/silence": np.int64,
+    "text/tokens": np.int64,
+    "text/bert": np.float32,
+    "text/w2v": np.float64,
 }
 #: Placeholder date of the two-token timestamps written to the tables (PATS's date part is a placeholder too).
 TIMESTAMP_DATE = "1970-01-01"
@@ -44,11 +51,17 @@ IMPORT_PARAMS: dict = {
     "source": "pats-release",
     "dtypes": "as released (float64; text/bert float32; text/tokens int64)",
     "pose": {"fps": 15, "layout": "x block then y block; neck absolute"},
-    "audio": {"log_mel_400": "as released", "log_mel_512": "as released",
-              "silence": "every other entry of the released [flag, 0] array (1 = silence)"},
-    "text": {"tokens": "BERT word-piece ids (bert-base-uncased), as released; vocab.txt has no word list",
-             "bert": "as released", "w2v": "as released",
-             "words": "text/meta; start/end = start_frame/end_frame / 15 (the release has no word times)"},
+    "audio": {
+        "log_mel_400": "as released",
+        "log_mel_512": "as released",
+        "silence": "every other entry of the released [flag, 0] array (1 = silence)",
+    },
+    "text": {
+        "tokens": "BERT word-piece ids (bert-base-uncased), as released; vocab.txt has no word list",
+        "bert": "as released",
+        "w2v": "as released",
+        "words": "text/meta; start/end = start_frame/end_frame / 15 (the release has no word times)",
+    },
 }
 #: The same for `import_release(float32=True)`.
 IMPORT_PARAMS_FLOAT32: dict = dict(IMPORT_PARAMS, dtypes="float arrays rounded to float32; text/tokens int64")
@@ -64,6 +77,7 @@ def _fd_budget() -> int:
     """Raw file descriptors a Release keeps open per process: a quarter of the soft limit, 16 to 4096."""
     try:
         import resource
+
         soft = resource.getrlimit(resource.RLIMIT_NOFILE)[0]
     except (ImportError, OSError, ValueError):
         return 256
@@ -116,13 +130,9 @@ def _speaker_filter(speakers: str | Iterable[str] | None) -> set[str] | None:
     return None if "all" in names else names
 
 
-
-
 def default_index_dir() -> Path:
     """Where `Release` keeps the indexes of release folders: $PATS_CACHE_DIR, else $XDG_CACHE_HOME/pats,
     else ~/.cache/pats."""
     if os.environ.get(_INDEX_ENV):
         return Path(os.environ[_INDEX_ENV])
     return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "pats"
-
-

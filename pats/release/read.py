@@ -1,4 +1,5 @@
 """Reading a released PATS folder directly: `Release`, and the index of what its interval files hold."""
+
 from __future__ import annotations
 
 import hashlib
@@ -53,6 +54,7 @@ if TYPE_CHECKING:
 # --------------------------------------------------------------------------------------------------------
 # What an interval file holds: its "facts", read once and kept in the folder's index.
 # --------------------------------------------------------------------------------------------------------
+
 
 def _word_count(fid: h5py.h5f.FileID) -> tuple[bool, int | None, str | None]:
     """(text/meta is a group, its number of words, why they cannot be counted), from the row index `axis1`
@@ -150,8 +152,13 @@ def _judge(facts: dict, row: int, iid: str, rel: str, check_words: bool) -> _Sca
     n = shape[0] if shape else 0
     wrong = [k for k in RELEASE_KEYS["pose"] if arrays[k][0] != (n, 104)]
     if wrong or n == 0:
-        reject("pose", "release_bad_array", f"{', '.join(wrong) or 'pose/data'}: shape "
-               f"{arrays[(wrong or ['pose/data'])[0]][0]}, expected (T, 104) with T > 0", "interval rejected")
+        reject(
+            "pose",
+            "release_bad_array",
+            f"{', '.join(wrong) or 'pose/data'}: shape "
+            f"{arrays[(wrong or ['pose/data'])[0]][0]}, expected (T, 104) with T > 0",
+            "interval rejected",
+        )
         return scan
     lengths = {"pose": n}
 
@@ -210,9 +217,19 @@ class _Index:
     kept as .npz (no pickles) between runs, and reused for a file while its size and mtime are unchanged."""
 
     _EMPTY: dict[str, tuple[DTypeLike, tuple[int, ...]]]
-    _EMPTY = {"rel": ("U1", ()), "stamp": (np.int64, (2,)), "error": ("U1", ()), "ndim": (np.int8, (_NK,)),
-              "shape": (np.int64, (_NK, _DIMS)), "dtype": ("U1", (_NK,)), "offset": (np.int64, (_NK,)),
-              "meta": (bool, ()), "words": (np.int64, ()), "words_error": ("U1", ()), "check": ("U1", ())}
+    _EMPTY = {
+        "rel": ("U1", ()),
+        "stamp": (np.int64, (2,)),
+        "error": ("U1", ()),
+        "ndim": (np.int8, (_NK,)),
+        "shape": (np.int64, (_NK, _DIMS)),
+        "dtype": ("U1", (_NK,)),
+        "offset": (np.int64, (_NK,)),
+        "meta": (bool, ()),
+        "words": (np.int64, ()),
+        "words_error": ("U1", ()),
+        "check": ("U1", ()),
+    }
 
     def __init__(self, cols: dict[str, np.ndarray] | None = None):
         self.cols = cols or {k: np.zeros((0,) + shape, dtype) for k, (dtype, shape) in self._EMPTY.items()}
@@ -270,15 +287,21 @@ class _Index:
                 arrays[key] = [c["shape"][i, k, :nd].tolist(), str(c["dtype"][i, k]), None if off < 0 else off]
         check = str(c["check"][i])
         words = None if c["words"][i] < 0 else int(c["words"][i])
-        return {"arrays": arrays, "meta": bool(c["meta"][i]), "words": words,
-                "words_error": str(c["words_error"][i]).split("\t", 1) if c["words_error"][i] else None,
-                "check": None if check == "?" else (check.split("\t", 1) if check else [])}
+        return {
+            "arrays": arrays,
+            "meta": bool(c["meta"][i]),
+            "words": words,
+            "words_error": str(c["words_error"][i]).split("\t", 1) if c["words_error"][i] else None,
+            "check": None if check == "?" else (check.split("\t", 1) if check else []),
+        }
 
     def put(self, items: list[tuple[str, tuple[int, int], dict]]) -> np.ndarray:
         """Add the facts of (rel, stamp, facts) files as new rows (they replace older rows of the same files)."""
         n = len(items)
-        new = {k: np.zeros((n,) + shape, object if dtype == "U1" else dtype)  # strings: of any length
-               for k, (dtype, shape) in self._EMPTY.items()}
+        new = {
+            k: np.zeros((n,) + shape, object if dtype == "U1" else dtype)  # strings: of any length
+            for k, (dtype, shape) in self._EMPTY.items()
+        }
         new["ndim"][:] = -1
         new["shape"][:] = -1
         new["offset"][:] = -1
@@ -294,7 +317,7 @@ class _Index:
             for key, (shape, dtype, offset) in facts["arrays"].items():
                 k = _KEY_COLUMN[key]
                 new["ndim"][j, k] = len(shape)
-                new["shape"][j, k, :min(len(shape), _DIMS)] = shape[:_DIMS]
+                new["shape"][j, k, : min(len(shape), _DIMS)] = shape[:_DIMS]
                 new["dtype"][j, k] = dtype
                 new["offset"][j, k] = -1 if offset is None else offset
             new["meta"][j] = facts["meta"]
@@ -303,8 +326,9 @@ class _Index:
             new["check"][j] = "?" if facts["check"] is None else "\t".join(facts["check"])
         first = len(self.cols["rel"])
         for col in self.cols:
-            self.cols[col] = np.concatenate([self.cols[col], new[col].astype(str) if new[col].dtype == object
-                                             else new[col]])
+            self.cols[col] = np.concatenate(
+                [self.cols[col], new[col].astype(str) if new[col].dtype == object else new[col]]
+            )
         rows = np.arange(first, first + n, dtype=np.int64)
         for (rel, _, _), i in zip(items, rows.tolist()):
             self.pos[rel] = i
@@ -336,8 +360,14 @@ class _Index:
         sh, nd, k = self.cols["shape"][rows], self.cols["ndim"][rows], _KEY_COLUMN
         n = sh[:, k["pose/data"], 0]
         out = {g: np.zeros(len(rows), np.int64) for g in shards.GROUPS}
-        out.update(pose=n, log_mel_400=sh[:, k["audio/log_mel_400"], 0], log_mel_512=sh[:, k["audio/log_mel_512"], 0],
-                   silence=(sh[:, k["audio/silence"], 0] + 1) // 2, tokens=n, words=self.cols["words"][rows].copy())
+        out.update(
+            pose=n,
+            log_mel_400=sh[:, k["audio/log_mel_400"], 0],
+            log_mel_512=sh[:, k["audio/log_mel_512"], 0],
+            silence=(sh[:, k["audio/silence"], 0] + 1) // 2,
+            tokens=n,
+            words=self.cols["words"][rows].copy(),
+        )
         for key in OPTIONAL_KEYS:
             out[shards.KEYS[key][0]] = np.where(nd[:, k[key]] == 2, n, 0)
         return out
@@ -387,8 +417,15 @@ class Release(IntervalSource):
     _noun = "readable"
     _error = ReleaseError
 
-    def __init__(self, path: str | os.PathLike, speakers: str | Iterable[str] | None = None,
-                 check_words: bool = True, *, strict: bool = True, index: bool | str | os.PathLike = True):
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        speakers: str | Iterable[str] | None = None,
+        check_words: bool = True,
+        *,
+        strict: bool = True,
+        index: bool | str | os.PathLike = True,
+    ):
         self.path = Path(path)
         self.check_words = check_words
         table_path = self.path / RELEASE_TABLE
@@ -405,8 +442,10 @@ class Release(IntervalSource):
         if wanted is not None:
             unknown = sorted(wanted - set(self.table_speakers))
             if unknown and strict:
-                raise ReleaseError(f"{self.path}: no speaker {', '.join(map(repr, unknown))} in the interval tables "
-                                   f"(speakers: {', '.join(self.table_speakers)})")
+                raise ReleaseError(
+                    f"{self.path}: no speaker {', '.join(map(repr, unknown))} in the interval tables "
+                    f"(speakers: {', '.join(self.table_speakers)})"
+                )
             table = table[table["speaker"].isin(wanted)].reset_index(drop=True)
         #: The rows of the interval tables read, as str, with their `row` number.
         self.table: pd.DataFrame = table
@@ -513,20 +552,39 @@ class Release(IntervalSource):
         at = cand_a[usable]
         status[at] = np.where(missing[at] == "", "ok", "partial")
         shard[at] = np.asarray(rels, dtype=object)[usable] if len(usable) else shard[at]
-        frame = {"row": rows, "interval_id": t["interval_id"].to_numpy(object),
-                 "speaker": t["speaker"].to_numpy(object),
-                 "video": t["video_fn"].str.split(".").str[0].str.replace(" ", "_", regex=False).to_numpy(object),
-                 "dataset": t["dataset"].to_numpy(object), "split": t["dataset"].to_numpy(object),
-                 "start": start, "end": end, "duration": end - start, "status": status, "missing": missing,
-                 "shard": shard, "n_frames": lengths["pose"], "audio_sr": np.zeros(n, np.int64)}
+        frame = {
+            "row": rows,
+            "interval_id": t["interval_id"].to_numpy(object),
+            "speaker": t["speaker"].to_numpy(object),
+            "video": t["video_fn"].str.split(".").str[0].str.replace(" ", "_", regex=False).to_numpy(object),
+            "dataset": t["dataset"].to_numpy(object),
+            "split": t["dataset"].to_numpy(object),
+            "start": start,
+            "end": end,
+            "duration": end - start,
+            "status": status,
+            "missing": missing,
+            "shard": shard,
+            "n_frames": lengths["pose"],
+            "audio_sr": np.zeros(n, np.int64),
+        }
         frame.update({f"{g}_length": lengths[g] for g in shards.GROUPS})
         manifest = shards.manifest_frame(frame)
         self._columns(index, pos[usable], at, rels, usable, iids, lengths, missing)
         rejects.sort(key=lambda r: r.row)
         return manifest, rejects
 
-    def _columns(self, index: _Index, pos: np.ndarray, at: np.ndarray, rels: list[str], usable: np.ndarray,
-                 iids: list[str], lengths: dict[str, np.ndarray], missing: np.ndarray) -> None:
+    def _columns(
+        self,
+        index: _Index,
+        pos: np.ndarray,
+        at: np.ndarray,
+        rels: list[str],
+        usable: np.ndarray,
+        iids: list[str],
+        lengths: dict[str, np.ndarray],
+        missing: np.ndarray,
+    ) -> None:
         """What reading needs of every usable interval, as arrays: file, byte offset, dtype and entries of
         each released array, the group lengths and missing modalities."""
         c = index.cols
@@ -545,8 +603,11 @@ class Release(IntervalSource):
         self._dt = remap[inverse.reshape(names.shape)] if names.size else np.zeros(names.shape, np.int16)
         self._off = np.where(c["ndim"][pos] >= 0, c["offset"][pos], -1)
         self._entries = c["shape"][pos][:, :, 0]
-        self._len = np.stack([lengths[g][at] for g in shards.GROUPS], axis=1) if len(at) else \
-            np.zeros((0, len(shards.GROUPS)), np.int64)
+        self._len = (
+            np.stack([lengths[g][at] for g in shards.GROUPS], axis=1)
+            if len(at)
+            else np.zeros((0, len(shards.GROUPS)), np.int64)
+        )
         self._miss = [set(m.split(";")) - {""} for m in missing[at].tolist()]
         self._dtypes: dict[str, np.dtype] = {}
         for key, k in _KEY_COLUMN.items():
@@ -591,8 +652,11 @@ class Release(IntervalSource):
     def stored(self, interval_id: str) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
         """The released arrays of an interval as its file holds them: key -> (shape, dtype)."""
         p = self._position(interval_id)
-        return {key: ((int(self._entries[p, k]),) + tuple(shards.KEYS[key][1]), self._dtype_list[self._dt[p, k]])
-                for key, k in _KEY_COLUMN.items() if self._dt[p, k] >= 0}
+        return {
+            key: ((int(self._entries[p, k]),) + tuple(shards.KEYS[key][1]), self._dtype_list[self._dt[p, k]])
+            for key, k in _KEY_COLUMN.items()
+            if self._dt[p, k] >= 0
+        }
 
     def _position(self, interval_id: str) -> int:
         try:
@@ -678,8 +742,15 @@ class Release(IntervalSource):
             return None
         out = np.empty((count,) + tuple(shards.KEYS[key][1]), self._dtype_list[self._dt[p, k]])
         size = out.nbytes
-        if size and os.preadv(self._fd(p), [memoryview(out.reshape(-1).view(np.uint8))],  # type: ignore[arg-type]
-                              offset + first * (size // count)) != size:  # (numpy: __buffer__ on 3.12+ only)
+        if (
+            size
+            and os.preadv(
+                self._fd(p),
+                [memoryview(out.reshape(-1).view(np.uint8))],  # type: ignore[arg-type]
+                offset + first * (size // count),
+            )
+            != size
+        ):  # (numpy: __buffer__ on 3.12+ only)
             raise ReleaseError(f"{self._paths[p]}: shorter than its {key} (truncated?); open the release again")
         return out
 
@@ -699,13 +770,14 @@ class Release(IntervalSource):
         if key == "audio/silence":
             entries = self._pread(p, key, 2 * start, max(2 * (stop - start) - 1, 0))
             if entries is None:
-                entries = self._file(self._rel[p])[key][2 * start: 2 * stop]
+                entries = self._file(self._rel[p])[key][2 * start : 2 * stop]
             return entries[::2].astype(np.uint8)
         x = self._pread(p, key, start, stop - start)
         return self._file(self._rel[p])[key][start:stop] if x is None else x
 
-    def read_batch(self, interval_ids: list[str], key: str, starts: np.ndarray, out: np.ndarray,
-                   slots: Sequence[int] | None = None) -> None:
+    def read_batch(
+        self, interval_ids: list[str], key: str, starts: np.ndarray, out: np.ndarray, slots: Sequence[int] | None = None
+    ) -> None:
         """Rows [starts[i], starts[i] + out.shape[1]) of `key` of interval_ids[i] into out[slots[i]] (out
         C-contiguous; slots: default 0, 1, ...), cast to out's dtype: one read a window from the interval's
         file. Every row asked for must exist."""
@@ -722,15 +794,21 @@ class Release(IntervalSource):
             self._position(interval_ids[int(np.flatnonzero(p < 0)[0])])  # raises, naming the interval
         k, g = _KEY_COLUMN[key], shards.GROUPS.index(shards.KEYS[key][0])
         size = out[0].nbytes
-        fast = ((p >= 0) & (self._off[p, k] >= 0) & (self._dt[p, k] == self._dtype_code.get(out.dtype, -2))
-                & (starts >= 0) & (starts + n <= self._len[p, g]))
+        fast = (
+            (p >= 0)
+            & (self._off[p, k] >= 0)
+            & (self._dt[p, k] == self._dtype_code.get(out.dtype, -2))
+            & (starts >= 0)
+            & (starts + n <= self._len[p, g])
+        )
         byte = self._off[p, k] + starts * (size // max(n, 1))
         flat = memoryview(out.reshape(-1).view(np.uint8))  # type: ignore[arg-type]  # numpy: __buffer__ on 3.12+ only
-        for slot, pi, b, ok, iid, s in zip(slots, p.tolist(), byte.tolist(), fast.tolist(), interval_ids,
-                                           starts.tolist()):
+        for slot, pi, b, ok, iid, s in zip(
+            slots, p.tolist(), byte.tolist(), fast.tolist(), interval_ids, starts.tolist()
+        ):
             if not ok:
                 out[slot] = self.read(iid, key, s, s + n)  # the checks and messages of read(), or another dtype
-            elif os.preadv(self._fd(pi), [flat[slot * size:(slot + 1) * size]], b) != size:
+            elif os.preadv(self._fd(pi), [flat[slot * size : (slot + 1) * size]], b) != size:
                 raise ReleaseError(f"{self._paths[pi]}: shorter than its {key} (truncated?)")
 
     def native(self, interval_id: str, key: str) -> np.ndarray:
@@ -750,11 +828,21 @@ def _word_table(h5: h5py.File, n_frames: int, where: str) -> dict[str, np.ndarra
     """`text/meta` as the corpus word arrays, checked: integral frames in [0, T], each word's start <= end."""
     meta = read_meta(h5, where)
     s, e = meta["start_frame"].to_numpy(), meta["end_frame"].to_numpy()
-    if not (np.isfinite(s).all() and np.isfinite(e).all() and (s == np.round(s)).all() and (e == np.round(e)).all()
-            and (s >= 0).all() and (e <= n_frames).all() and (s <= e).all()):
+    if not (
+        np.isfinite(s).all()
+        and np.isfinite(e).all()
+        and (s == np.round(s)).all()
+        and (e == np.round(e)).all()
+        and (s >= 0).all()
+        and (e <= n_frames).all()
+        and (s <= e).all()
+    ):
         raise _BadFrames(f"{where}: {META} frames are not whole frames with 0 <= start <= end <= {n_frames}")
     words = np.array([str(w) for w in meta["Word"]], dtype=str) if len(meta) else np.zeros(0, dtype=str)
-    return {"word": words, "start": s / FPS, "end": e / FPS,
-            "start_frame": s.astype(np.int32), "end_frame": e.astype(np.int32)}
-
-
+    return {
+        "word": words,
+        "start": s / FPS,
+        "end": e / FPS,
+        "start_frame": s.astype(np.int32),
+        "end_frame": e.astype(np.int32),
+    }

@@ -5,6 +5,7 @@ except that the `Word` column is a pickled numpy object array. `read_meta` reads
 through a restricted unpickler that admits only a 1-D object array of `str` and runs no code from the
 file; `write_meta` writes the same layout (byte-compatible with what pandas reads back).
 """
+
 from __future__ import annotations
 
 import io
@@ -31,10 +32,10 @@ class UnsafePickleError(TextMetaError):
     """A pickle in a release file that would call anything but numpy's object-array reconstruction."""
 
 
-
 # --------------------------------------------------------------------------------------------------------
 # The pickled Word column of text/meta: a restricted reader and a writer of the exact released form.
 # --------------------------------------------------------------------------------------------------------
+
 
 class _Refused(Exception):
     """Raised inside the unpickler; turned into UnsafePickleError naming the file."""
@@ -68,8 +69,7 @@ class _ObjectArray:
         if not (isinstance(state, tuple) and len(state) == 5):
             raise _Refused("malformed ndarray state")
         _version, shape, dtype, fortran, data = state
-        if not (isinstance(shape, tuple) and 1 <= len(shape) <= 2
-                and all(type(n) is int and n >= 0 for n in shape)):
+        if not (isinstance(shape, tuple) and 1 <= len(shape) <= 2 and all(type(n) is int and n >= 0 for n in shape)):
             raise _Refused(f"array shape {shape!r} is not that of a word column")
         if not isinstance(dtype, _ObjectDType) or not isinstance(fortran, bool):
             raise _Refused("the array is not an object array")
@@ -111,8 +111,9 @@ class _WordUnpickler(pickle.Unpickler):
         try:
             return _ALLOWED[(module, name)]
         except KeyError:
-            raise _Refused(f"the pickle names {module}.{name}; only numpy's object-array reconstruction "
-                           "is allowed") from None
+            raise _Refused(
+                f"the pickle names {module}.{name}; only numpy's object-array reconstruction is allowed"
+            ) from None
 
     def persistent_load(self, pid: object) -> NoReturn:
         raise _Refused("the pickle uses a persistent id")
@@ -197,6 +198,7 @@ def pickle_words(words: Iterable[str]) -> bytes:
 # --------------------------------------------------------------------------------------------------------
 # text/meta: pandas' fixed-format frame, read and written with h5py.
 # --------------------------------------------------------------------------------------------------------
+
 
 def _text_attr(value: object) -> str | None:
     if isinstance(value, (bytes, np.bytes_)):
@@ -348,8 +350,13 @@ def _index_node(group: h5py.Group, name: str, values: list) -> None:
     _set_attr_text(node, "name", "N.", utf8=False)  # pickle protocol 0 of None: PyTables unpickles ASCII attrs
 
 
-def write_meta(parent: h5py.Group, words: Iterable[str], start_frame: Iterable[float],
-               end_frame: Iterable[float], name: str = "meta") -> h5py.Group:
+def write_meta(
+    parent: h5py.Group,
+    words: Iterable[str],
+    start_frame: Iterable[float],
+    end_frame: Iterable[float],
+    name: str = "meta",
+) -> h5py.Group:
     """Write a word table as `parent/name` in the layout `pandas.read_hdf(path, "text/meta")` reads.
 
     This is pandas' fixed format as PyTables writes it, reproduced with h5py node for node: group attrs
@@ -380,8 +387,9 @@ def write_meta(parent: h5py.Group, words: Iterable[str], start_frame: Iterable[f
     _index_node(group, "block0_items", ["Word"])
     # A PyTables VLArray: extendible, chunked 1-D vlen uint8 with one row, the pickle. PyTables chunks it
     # (65536,), which stores a 1 MiB chunk per file; one row per chunk reads the same and stores 16 bytes.
-    vl = group.create_dataset("block0_values", shape=(1,), maxshape=(None,), chunks=(1,),
-                              dtype=h5py.vlen_dtype(np.uint8))
+    vl = group.create_dataset(
+        "block0_values", shape=(1,), maxshape=(None,), chunks=(1,), dtype=h5py.vlen_dtype(np.uint8)
+    )
     vl[0] = np.frombuffer(pickle_words(words), dtype=np.uint8)
     _pytables_node(vl, "VLARRAY", "1.4")
     _set_attr_text(vl, "PSEUDOATOM", "object")

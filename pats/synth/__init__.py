@@ -4,6 +4,7 @@ The corpus is laid out exactly as `pats ingest` reads raw data (intervals.csv, v
 keypoints, audio, transcripts) plus truth/ (styles and the noise-free signals that generated everything).
 See docs/synth.md.
 """
+
 from __future__ import annotations
 
 from .compare import compare_with_real
@@ -13,6 +14,13 @@ from .openpose_writer import Noise
 from .styles import DEFAULT_SPEAKERS, STYLE_PRESETS, Style
 
 __all__ = [
-    "synthesize", "Style", "STYLE_PRESETS", "DEFAULT_SPEAKERS", "Noise", "SynthReport", "compare_with_real",
-    "FAULT_CODES", "FAULT_EXPECT",
+    "synthesize",
+    "Style",
+    "STYLE_PRESETS",
+    "DEFAULT_SPEAKERS",
+    "Noise",
+    "SynthReport",
+    "compare_with_real",
+    "FAULT_CODES",
+    "FAULT_EXPECT",
 ]

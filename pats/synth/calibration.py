@@ -5,6 +5,7 @@ hands, wrist speed and acceleration, hand-point jitter, how far a still pose is 
 64-frame window (the PCK of the window's own mean pose held still) and posture shifts between windows.
 Every statistic is in shoulder-normalised pixels (neck-to-right-shoulder = 167 px) at 15 fps.
 """
+
 from __future__ import annotations
 
 import os
@@ -22,15 +23,25 @@ if TYPE_CHECKING:
 
 WINDOW = 64
 #: Joints whose spread the calibration holds: elbows, wrists and a few hand points of each hand.
-SPREAD_JOINTS: tuple[str, ...] = ("RElbow", "RWrist", "LElbow", "LWrist", "RHandRoot", "RHandIndex4",
-                                  "RHandThumb4", "LHandRoot", "LHandIndex4", "LHandThumb4")
+SPREAD_JOINTS: tuple[str, ...] = (
+    "RElbow",
+    "RWrist",
+    "LElbow",
+    "LWrist",
+    "RHandRoot",
+    "RHandIndex4",
+    "RHandThumb4",
+    "LHandRoot",
+    "LHandIndex4",
+    "LHandThumb4",
+)
 _J = {name: i for i, name in enumerate(sk.JOINTS)}
 
 
 def _xy(pose: np.ndarray) -> np.ndarray:
     """(T, 104) PATS layout -> (T, 52, 2), neck-relative (the neck at the origin)."""
     a = np.asarray(pose, dtype=np.float64)
-    xy = np.stack([a[:, :sk.N_JOINTS], a[:, sk.N_JOINTS:]], axis=-1).copy()
+    xy = np.stack([a[:, : sk.N_JOINTS], a[:, sk.N_JOINTS :]], axis=-1).copy()
     xy[:, sk.NECK] = 0.0
     return xy
 
@@ -44,7 +55,7 @@ def window_mean_pck(intervals: Sequence[np.ndarray], window: int = WINDOW, hop: 
         p = np.asarray(p, dtype=np.float64)
         starts = range(0, len(p) - window + 1, hop) if len(p) >= window else [0]
         for s in starts:
-            w = p[s:s + window]
+            w = p[s : s + window]
             out.append(pm.pck(np.broadcast_to(w.mean(0), w.shape), w, compat="mixstage")["pck"])
     return np.asarray(out)
 
@@ -82,30 +93,38 @@ def motion_statistics(intervals: Sequence[np.ndarray], window: int = WINDOW) -> 
             acc[w].append(np.linalg.norm(np.diff(p, 2, axis=0), axis=1))
             n = len(p) // window
             if n >= 1:
-                shifts[w].append(p[:n * window].reshape(n, window, 2).mean(1))
+                shifts[w].append(p[: n * window].reshape(n, window, 2).mean(1))
         for side, hand, wrist in (("R", sk.RIGHT_HAND, "RWrist"), ("L", sk.LEFT_HAND, "LWrist")):
             rel = xy[:, list(hand[1:])] - xy[:, [_J[wrist]]]
             jitter[side].append(np.linalg.norm(np.diff(rel, 2, axis=0), axis=-1).ravel())
     pck = window_mean_pck(intervals, window)
     out = {
-        "frames": int(sum(len(p) for p in intervals)), "intervals": len(intervals),
+        "frames": int(sum(len(p) for p in intervals)),
+        "intervals": len(intervals),
         "joint_std": joint_std(intervals),
         "wrist_speed_p10_50_90": {w: _pcts(np.concatenate(v)) for w, v in speed.items()},
         "wrist_acc_p10_50_90": {w: _pcts(np.concatenate(v)) for w, v in acc.items()},
         "hand_jitter_p50_90": {s: _pcts(np.concatenate(v), (50, 90)) for s, v in jitter.items()},
-        "window_mean_pck": {"min": float(pck.min()), "median": float(np.median(pck)), "max": float(pck.max()),
-                            "windows": int(len(pck))},
+        "window_mean_pck": {
+            "min": float(pck.min()),
+            "median": float(np.median(pck)),
+            "max": float(pck.max()),
+            "windows": int(len(pck)),
+        },
     }
     # posture shifts: the spread of 64-frame window means of the wrists around the speaker's overall mean
-    out["posture_shift_std"] = {w: (float(np.concatenate(v).std(0).mean()) if v else float("nan"))
-                                for w, v in shifts.items()}
+    out["posture_shift_std"] = {
+        w: (float(np.concatenate(v).std(0).mean()) if v else float("nan")) for w, v in shifts.items()
+    }
     return out
 
 
-def corpus_intervals(corpus: Corpus | str | os.PathLike, speakers: Sequence[str] | None = None,
-                     split: str | None = None) -> dict[str, list[np.ndarray]]:
+def corpus_intervals(
+    corpus: Corpus | str | os.PathLike, speakers: Sequence[str] | None = None, split: str | None = None
+) -> dict[str, list[np.ndarray]]:
     """Per speaker, the ``pose/normalize`` arrays of a corpus' complete intervals."""
     from ..corpus import Corpus
+
     c = corpus if isinstance(corpus, Corpus) else Corpus(corpus)
     m = c.manifest
     m = m[m["status"] == "ok"]
@@ -119,8 +138,11 @@ def corpus_intervals(corpus: Corpus | str | os.PathLike, speakers: Sequence[str]
     return out
 
 
-def std_ratios(generated: Mapping[str, tuple[float, float]], real: Mapping[str, tuple[float, float]],
-               joints: Sequence[str] = SPREAD_JOINTS) -> dict[str, tuple[float, float]]:
+def std_ratios(
+    generated: Mapping[str, tuple[float, float]],
+    real: Mapping[str, tuple[float, float]],
+    joints: Sequence[str] = SPREAD_JOINTS,
+) -> dict[str, tuple[float, float]]:
     """generated / real std per joint and axis."""
     return {j: (generated[j][0] / real[j][0], generated[j][1] / real[j][1]) for j in joints}
 
@@ -140,8 +162,9 @@ def loudness_speed_correlation(pairs: Sequence[tuple[np.ndarray, np.ndarray]], l
     xs, ys = [], []
     for pose, log_mel in pairs:
         xy = _xy(pose)
-        speed = cast(np.ndarray, sum(np.linalg.norm(np.diff(xy[:, _J[w]], axis=0), axis=1)
-                                     for w in ("RWrist", "LWrist")))  # the sum of two arrays
+        speed = cast(
+            np.ndarray, sum(np.linalg.norm(np.diff(xy[:, _J[w]], axis=0), axis=1) for w in ("RWrist", "LWrist"))
+        )  # the sum of two arrays
         loud = _log_mel_at_pose_frames(log_mel, len(pose))[1:]
         if lag:
             loud, speed = loud[:-lag], speed[lag:]
@@ -155,35 +178,68 @@ def _fmt_pair(v: Sequence[float]) -> str:
     return f"{v[0]:.0f}, {v[1]:.0f}"
 
 
-def calibration_rows(real: dict, generated: dict, real_oliver: Mapping[str, tuple[float, float]] | None = None,
-                     generated_oliver: Mapping[str, tuple[float, float]] | None = None) -> list[tuple[str, str, str]]:
+def calibration_rows(
+    real: dict,
+    generated: dict,
+    real_oliver: Mapping[str, tuple[float, float]] | None = None,
+    generated_oliver: Mapping[str, tuple[float, float]] | None = None,
+) -> list[tuple[str, str, str]]:
     """Rows (statistic, real, generated) of `motion_statistics` results, as text; with the oliver spreads,
     one row per `SPREAD_JOINTS` joint of real muvar/oliver.h5 against the generated oliver."""
     rows = []
     wm_r, wm_g = real["window_mean_pck"], generated["window_mean_pck"]
-    rows.append(("PCK of a 64-frame window's own mean pose held still: min / median / max",
-                 f"{wm_r['min']:.2f} / {wm_r['median']:.2f} / {wm_r['max']:.2f}",
-                 f"{wm_g['min']:.2f} / {wm_g['median']:.2f} / {wm_g['max']:.2f}"))
-    for key, label in (("wrist_speed_p10_50_90", "speed, px/frame, p10 / p50 / p90"),
-                       ("wrist_acc_p10_50_90", "acceleration, px/frame², p10 / p50 / p90")):
+    rows.append(
+        (
+            "PCK of a 64-frame window's own mean pose held still: min / median / max",
+            f"{wm_r['min']:.2f} / {wm_r['median']:.2f} / {wm_r['max']:.2f}",
+            f"{wm_g['min']:.2f} / {wm_g['median']:.2f} / {wm_g['max']:.2f}",
+        )
+    )
+    for key, label in (
+        ("wrist_speed_p10_50_90", "speed, px/frame, p10 / p50 / p90"),
+        ("wrist_acc_p10_50_90", "acceleration, px/frame², p10 / p50 / p90"),
+    ):
         for w in ("RWrist", "LWrist"):
-            rows.append((f"{w} {label}", " / ".join(f"{x:.1f}" for x in real[key][w]),
-                         " / ".join(f"{x:.1f}" for x in generated[key][w])))
+            rows.append(
+                (
+                    f"{w} {label}",
+                    " / ".join(f"{x:.1f}" for x in real[key][w]),
+                    " / ".join(f"{x:.1f}" for x in generated[key][w]),
+                )
+            )
     for side in ("R", "L"):
-        rows.append((f"{side} hand points about the wrist, |2nd difference| px, p50 / p90",
-                     " / ".join(f"{x:.1f}" for x in real["hand_jitter_p50_90"][side]),
-                     " / ".join(f"{x:.1f}" for x in generated["hand_jitter_p50_90"][side])))
+        rows.append(
+            (
+                f"{side} hand points about the wrist, |2nd difference| px, p50 / p90",
+                " / ".join(f"{x:.1f}" for x in real["hand_jitter_p50_90"][side]),
+                " / ".join(f"{x:.1f}" for x in generated["hand_jitter_p50_90"][side]),
+            )
+        )
     for j in SPREAD_JOINTS:
-        rows.append((f"{j} std x, y px (the interval / the corpus)", _fmt_pair(real["joint_std"][j]),
-                     _fmt_pair(generated["joint_std"][j])))
+        rows.append(
+            (
+                f"{j} std x, y px (the interval / the corpus)",
+                _fmt_pair(real["joint_std"][j]),
+                _fmt_pair(generated["joint_std"][j]),
+            )
+        )
     if real_oliver is not None and generated_oliver is not None:
         for j in SPREAD_JOINTS:
             r, g = real_oliver[j], generated_oliver[j]
-            rows.append((f"oliver {j} std x, y px (muvar / generated oliver; ratio)", _fmt_pair(r),
-                         f"{_fmt_pair(g)} ({g[0] / r[0]:.2f}, {g[1] / r[1]:.2f})"))
-    rows.append(("posture shifts: std of 64-frame window means, wrists, px",
-                 "n/a (one 109-frame interval)" if not np.isfinite(real["posture_shift_std"]["RWrist"])
-                 or real["posture_shift_std"]["RWrist"] == 0 else
-                 " / ".join(f"{v:.0f}" for v in real["posture_shift_std"].values()),
-                 " / ".join(f"{v:.0f}" for v in generated["posture_shift_std"].values())))
+            rows.append(
+                (
+                    f"oliver {j} std x, y px (muvar / generated oliver; ratio)",
+                    _fmt_pair(r),
+                    f"{_fmt_pair(g)} ({g[0] / r[0]:.2f}, {g[1] / r[1]:.2f})",
+                )
+            )
+    rows.append(
+        (
+            "posture shifts: std of 64-frame window means, wrists, px",
+            "n/a (one 109-frame interval)"
+            if not np.isfinite(real["posture_shift_std"]["RWrist"]) or real["posture_shift_std"]["RWrist"] == 0
+            else " / ".join(f"{v:.0f}" for v in real["posture_shift_std"].values()),
+            " / ".join(f"{v:.0f}" for v in generated["posture_shift_std"].values()),
+        )
+    )
     return rows

@@ -1,4 +1,5 @@
 """Statistics that ground the synthetic corpus in real PATS data: body size, arm and hand ranges, confidences."""
+
 from __future__ import annotations
 
 import csv
@@ -24,7 +25,11 @@ def pose_statistics(xy: np.ndarray, conf: np.ndarray) -> dict:
     sh = shoulder[both]
     out: dict = {"frames": int(len(xy))}
     out["shoulder_px"] = _summary(sh)
-    out["neck_xy_px"] = [float(np.mean(xy[seen[:, 0], 0, 0])), float(np.mean(xy[seen[:, 0], 0, 1]))] if seen[:, 0].any() else [np.nan, np.nan]
+    out["neck_xy_px"] = (
+        [float(np.mean(xy[seen[:, 0], 0, 0])), float(np.mean(xy[seen[:, 0], 0, 1]))]
+        if seen[:, 0].any()
+        else [np.nan, np.nan]
+    )
     # positions relative to the neck in shoulder lengths (PATS pose/normalize divided by 167)
     scale = np.where(both, shoulder, np.nan)[:, None]
     joints = {name: i for i, name in enumerate(sk.JOINTS)}
@@ -45,15 +50,19 @@ def pose_statistics(xy: np.ndarray, conf: np.ndarray) -> dict:
             ext = np.ptp(pts, axis=1)
             wrist = sk.LWRIST if side == "left" else sk.RWRIST
             spread = np.std(pts - rel_s[full][:, [wrist]], axis=(0, 1))
-            hands[side] = {"extent_x": float(np.mean(ext[:, 0])), "extent_y": float(np.mean(ext[:, 1])),
-                           "spread_about_wrist": [float(spread[0]), float(spread[1])]}
+            hands[side] = {
+                "extent_x": float(np.mean(ext[:, 0])),
+                "extent_y": float(np.mean(ext[:, 1])),
+                "spread_about_wrist": [float(spread[0]), float(spread[1])],
+            }
         else:
             hands[side] = {"extent_x": np.nan, "extent_y": np.nan, "spread_about_wrist": [np.nan, np.nan]}
     out["hands_in_shoulders"] = hands
     body_c = conf[:, list(sk.BODY)]
     hand_l, hand_r = conf[:, list(sk.LEFT_HAND)], conf[:, list(sk.RIGHT_HAND)]
     out["confidence"] = {
-        "body": _summary(body_c[body_c > 0]), "left_hand": _summary(hand_l[hand_l > 0]),
+        "body": _summary(body_c[body_c > 0]),
+        "left_hand": _summary(hand_l[hand_l > 0]),
         "right_hand": _summary(hand_r[hand_r > 0]),
         "body_zero_fraction": float(np.mean(body_c == 0)),
         "hand_zero_fraction": float(np.mean(np.concatenate([hand_l, hand_r], axis=1) == 0)),
@@ -78,7 +87,7 @@ def real_pose(real_h5: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
         data = f["pose/data"][()]
         conf = f["pose/confidence"][()][:, : sk.N_JOINTS]
     t = data.shape[0]
-    xy = np.stack([data[:, : sk.N_JOINTS], data[:, sk.N_JOINTS:]], axis=-1).reshape(t, sk.N_JOINTS, 2).copy()
+    xy = np.stack([data[:, : sk.N_JOINTS], data[:, sk.N_JOINTS :]], axis=-1).reshape(t, sk.N_JOINTS, 2).copy()
     xy[:, 1:] += xy[:, :1]  # joints are stored relative to the absolute neck
     return xy, conf
 
@@ -158,9 +167,13 @@ def muvar_statistics(muvar_h5: str | os.PathLike) -> dict:
         mean = f["pose/normalize/mean"][()].reshape(-1)
         sd = np.sqrt(f["pose/normalize/var"][()].reshape(-1))
     joints = {name: i for i, name in enumerate(sk.JOINTS)}
-    return {name: {"mean": [float(mean[joints[name]] / 167), float(mean[sk.N_JOINTS + joints[name]] / 167)],
-                   "std": [float(sd[joints[name]] / 167), float(sd[sk.N_JOINTS + joints[name]] / 167)]}
-            for name in _REPORTED_JOINTS}
+    return {
+        name: {
+            "mean": [float(mean[joints[name]] / 167), float(mean[sk.N_JOINTS + joints[name]] / 167)],
+            "std": [float(sd[joints[name]] / 167), float(sd[sk.N_JOINTS + joints[name]] / 167)],
+        }
+        for name in _REPORTED_JOINTS
+    }
 
 
 def _mean_sd_in_shoulders(xy: np.ndarray, conf: np.ndarray) -> dict:
@@ -173,12 +186,17 @@ def _mean_sd_in_shoulders(xy: np.ndarray, conf: np.ndarray) -> dict:
         j = joints[name]
         sel = ok & (conf[:, j] > 0)
         v = rel[sel, j] / scale[sel, None]
-        out[name] = {"mean": v.mean(axis=0).tolist(), "std": v.std(axis=0).tolist()} if len(v) else {"mean": [np.nan] * 2, "std": [np.nan] * 2}
+        out[name] = (
+            {"mean": v.mean(axis=0).tolist(), "std": v.std(axis=0).tolist()}
+            if len(v)
+            else {"mean": [np.nan] * 2, "std": [np.nan] * 2}
+        )
     return out
 
 
-def compare_with_real(corpus_dir: str | os.PathLike, real_h5: str | os.PathLike,
-                      muvar: dict[str, str | os.PathLike] | None = None) -> dict:
+def compare_with_real(
+    corpus_dir: str | os.PathLike, real_h5: str | os.PathLike, muvar: dict[str, str | os.PathLike] | None = None
+) -> dict:
     """Statistics of a synthetic corpus (its JSON keypoints, all speakers and each) and of a real PATS interval.
 
     `muvar` optionally maps a speaker of the corpus to a real PATS muvar file (e.g. {"oliver": ".../oliver.h5"})
@@ -206,21 +224,37 @@ def compare_with_real(corpus_dir: str | os.PathLike, real_h5: str | os.PathLike,
 def comparison_table(result: dict) -> list[tuple[str, float, float]]:
     """Rows (statistic, real, synthetic) of the headline numbers."""
     r, s = result["real"], result["synthetic"]
-    rows = [("shoulder length px, mean", r["shoulder_px"]["mean"], s["shoulder_px"]["mean"]),
-            ("shoulder length px, p5", r["shoulder_px"]["p5"], s["shoulder_px"]["p5"]),
-            ("shoulder length px, p95", r["shoulder_px"]["p95"], s["shoulder_px"]["p95"])]
+    rows = [
+        ("shoulder length px, mean", r["shoulder_px"]["mean"], s["shoulder_px"]["mean"]),
+        ("shoulder length px, p5", r["shoulder_px"]["p5"], s["shoulder_px"]["p5"]),
+        ("shoulder length px, p95", r["shoulder_px"]["p95"], s["shoulder_px"]["p95"]),
+    ]
     for j in _REPORTED_JOINTS:
         for ax in ("x", "y"):
             a, b = r["position_in_shoulders"][j][ax], s["position_in_shoulders"][j][ax]
             rows.append((f"{j} {ax} / shoulder, p50", a["p50"], b["p50"]))
             rows.append((f"{j} {ax} / shoulder, std", a["std"], b["std"]))
     for side in ("left", "right"):
-        rows.append((f"{side} hand extent x / shoulder", r["hands_in_shoulders"][side]["extent_x"], s["hands_in_shoulders"][side]["extent_x"]))
-        rows.append((f"{side} hand extent y / shoulder", r["hands_in_shoulders"][side]["extent_y"], s["hands_in_shoulders"][side]["extent_y"]))
+        rows.append(
+            (
+                f"{side} hand extent x / shoulder",
+                r["hands_in_shoulders"][side]["extent_x"],
+                s["hands_in_shoulders"][side]["extent_x"],
+            )
+        )
+        rows.append(
+            (
+                f"{side} hand extent y / shoulder",
+                r["hands_in_shoulders"][side]["extent_y"],
+                s["hands_in_shoulders"][side]["extent_y"],
+            )
+        )
     for key in ("body", "left_hand", "right_hand"):
         for stat in ("mean", "p5", "p50", "p95"):
             rows.append((f"confidence {key}, {stat}", r["confidence"][key][stat], s["confidence"][key][stat]))
-    rows.append(("hand points with confidence 0", r["confidence"]["hand_zero_fraction"], s["confidence"]["hand_zero_fraction"]))
+    rows.append(
+        ("hand points with confidence 0", r["confidence"]["hand_zero_fraction"], s["confidence"]["hand_zero_fraction"])
+    )
     return rows
 
 

@@ -1,4 +1,5 @@
 """The raw corpus on disk: videos and intervals, the tables, audio, transcripts, keypoints and ground truth."""
+
 from __future__ import annotations
 
 import csv
@@ -152,7 +153,7 @@ def plan_videos(styles: Sequence[Style], minutes: float, seed: int) -> list[Vide
                 t = b / fps + float(rng.uniform(0.6, 3.0))
             n_frames = int(round((frames[-1][1] / fps + float(rng.uniform(0.5, 1.2))) * fps))
             video = f"{style.name}_video{vi:03d}"
-            video_fn = (f"{style.name} video{vi:03d}.mp4" if vi % 3 == 2 else f"{video}.mp4")
+            video_fn = f"{style.name} video{vi:03d}.mp4" if vi % 3 == 2 else f"{video}.mp4"
             specs.append(VideoSpec(si, style, video, video_fn, split, fps, n_frames, frames, (seed, si, vi)))
     return specs
 
@@ -160,8 +161,9 @@ def plan_videos(styles: Sequence[Style], minutes: float, seed: int) -> list[Vide
 class CorpusWriter:
     """Renders videos into OUT and collects the rows of the tables."""
 
-    def __init__(self, out: Path, seed: int, noise: Noise, speech: str, truth: h5py.File,
-                 coupling: float = 1.0) -> None:
+    def __init__(
+        self, out: Path, seed: int, noise: Noise, speech: str, truth: h5py.File, coupling: float = 1.0
+    ) -> None:
         self.out = out
         self.coupling = coupling
         self.seed = seed
@@ -192,15 +194,23 @@ class CorpusWriter:
         """Keypoint folder of a video."""
         return self.out / "keypoints" / spec.video
 
-    def add_row(self, spec: VideoSpec, a: int, b: int, interval_id: str | None = None, speaker: str | None = None) -> int:
+    def add_row(
+        self, spec: VideoSpec, a: int, b: int, interval_id: str | None = None, speaker: str | None = None
+    ) -> int:
         """Append an intervals.csv row for source frames a..b of the video; returns its 0-based row."""
         s_ns, e_ns = frame_ns(a, spec.fps), frame_ns(b, spec.fps)
-        self.interval_rows.append({
-            "interval_id": interval_id or self.new_id(), "speaker": speaker or spec.style.name,
-            "dataset": spec.split, "start_time": timestamp(s_ns), "end_time": timestamp(e_ns),
-            "delta_time": f"{(e_ns - s_ns) / 1e9:.9f}", "video_fn": spec.video_fn,
-            "video_link": video_link(self.seed, spec.video),
-        })
+        self.interval_rows.append(
+            {
+                "interval_id": interval_id or self.new_id(),
+                "speaker": speaker or spec.style.name,
+                "dataset": spec.split,
+                "start_time": timestamp(s_ns),
+                "end_time": timestamp(e_ns),
+                "delta_time": f"{(e_ns - s_ns) / 1e9:.9f}",
+                "video_fn": spec.video_fn,
+                "video_link": video_link(self.seed, spec.video),
+            }
+        )
         return len(self.interval_rows) - 1
 
     def render(self, spec: VideoSpec, nobody: bool = False) -> dict:
@@ -218,16 +228,18 @@ class CorpusWriter:
         else:
             audio = sp.synthesize_audio(plan, style, sr, rng[_AUDIO])
         envelope = sp.loudness_envelope(audio, sr)
-        track = render_gestures(style, plan, envelope, audio, sr, spec.fps, spec.n_frames, rng[_GESTURE], FRAME_SIZE,
-                                self.coupling)
+        track = render_gestures(
+            style, plan, envelope, audio, sr, spec.fps, spec.n_frames, rng[_GESTURE], FRAME_SIZE, self.coupling
+        )
         obs = opw.observe(track, self.noise, rng[_NOISE], style.face, FRAME_SIZE)
         texts = opw.empty_frames(spec.n_frames) if nobody else opw.format_frames(obs, style.face)
         opw.write_frames(str(self.keypoint_dir(spec)), spec.video, texts)
 
         apath = self.audio_path(spec)
         apath.parent.mkdir(parents=True, exist_ok=True)
-        sf.write(str(apath), audio, sr, format=_AUDIO_FORMAT[style.audio_format],
-                 subtype=_AUDIO_SUBTYPE[style.audio_format])
+        sf.write(
+            str(apath), audio, sr, format=_AUDIO_FORMAT[style.audio_format], subtype=_AUDIO_SUBTYPE[style.audio_format]
+        )
         tpath = self.transcript_path(spec)
         tpath.parent.mkdir(parents=True, exist_ok=True)
         text = tw.render(style.transcript_format, plan.words, plan.phones, round(duration, 6), list(plan.word_phrase))
@@ -239,18 +251,35 @@ class CorpusWriter:
         self._write_truth(spec, plan, envelope, track, obs, nobody)
         return {"plan": plan, "track": track}
 
-    def _write_truth(self, spec: VideoSpec, plan: sp.SpeechPlan, envelope: np.ndarray, track: GestureTrack,
-                     obs: opw.Observation, nobody: bool) -> None:
+    def _write_truth(
+        self,
+        spec: VideoSpec,
+        plan: sp.SpeechPlan,
+        envelope: np.ndarray,
+        track: GestureTrack,
+        obs: opw.Observation,
+        nobody: bool,
+    ) -> None:
         g = self.truth.require_group("videos").create_group(spec.video)
-        g.attrs.update({
-            "speaker": spec.style.name, "video_fn": spec.video_fn, "split": spec.split, "fps": spec.fps,
-            "n_frames": spec.n_frames, "duration": spec.n_frames / spec.fps, "sample_rate": spec.style.sample_rate,
-            "audio": os.path.relpath(self.audio_path(spec), self.out),
-            "transcript": os.path.relpath(self.transcript_path(spec), self.out),
-            "keypoints": os.path.relpath(self.keypoint_dir(spec), self.out),
-            "shoulder_px": track.shoulder_px, "neck_offset_px": np.array(track.neck_offset),
-            "speech": plan.source, "fault": spec.fault, "lag_s": spec.style.lag_s,
-        })
+        g.attrs.update(
+            {
+                "speaker": spec.style.name,
+                "video_fn": spec.video_fn,
+                "split": spec.split,
+                "fps": spec.fps,
+                "n_frames": spec.n_frames,
+                "duration": spec.n_frames / spec.fps,
+                "sample_rate": spec.style.sample_rate,
+                "audio": os.path.relpath(self.audio_path(spec), self.out),
+                "transcript": os.path.relpath(self.transcript_path(spec), self.out),
+                "keypoints": os.path.relpath(self.keypoint_dir(spec), self.out),
+                "shoulder_px": track.shoulder_px,
+                "neck_offset_px": np.array(track.neck_offset),
+                "speech": plan.source,
+                "fault": spec.fault,
+                "lag_s": spec.style.lag_s,
+            }
+        )
         d = g.create_dataset("loudness", data=envelope)
         d.attrs["rate"] = sp.ENVELOPE_RATE
         d.attrs["definition"] = "RMS in 25 ms Hann windows of the audio, (dBFS + 60) / 60 clipped to [0, 1]"
@@ -274,8 +303,10 @@ class CorpusWriter:
         p.attrs["layout"] = "(frame, PATS joint, xy): absolute image pixels, y down, frame n at n/fps s, noise-free"
         o = g.create_dataset("oracle", data=track.oracle)
         o.attrs["layout"] = p.attrs["layout"]
-        o.attrs["definition"] = ("the pose the audio determines: the audio-driven strokes and engagement only "
-                                 "(the independent engagement at its mean), without the free wander and posture shifts")
+        o.attrs["definition"] = (
+            "the pose the audio determines: the audio-driven strokes and engagement only "
+            "(the independent engagement at its mean), without the free wander and posture shifts"
+        )
         g.create_dataset("activity", data=track.activity.astype(np.float32))
         nz = g.create_group("noise")
         nz.create_dataset("no_person", data=np.ones(spec.n_frames, bool) if nobody else obs.no_person)
@@ -358,7 +389,8 @@ def synthesize(
 
     _write_csv(out / "intervals.csv", INTERVAL_COLUMNS, writer.interval_rows)
     (out / "videos.csv").write_text(
-        "video_fn,fps\n" + "".join(f"{fn},{fps:g}\n" for fn, fps in writer.video_rows), encoding="utf-8")
+        "video_fn,fps\n" + "".join(f"{fn},{fps:g}\n" for fn, fps in writer.video_rows), encoding="utf-8"
+    )
     faults_csv = None
     if faults:
         faults_csv = out / "faults.csv"
@@ -366,40 +398,78 @@ def synthesize(
     styles_json = out / "truth" / "styles.json"
     styles_json.write_text(json.dumps(_styles_doc(style_list), indent=2) + "\n", encoding="utf-8")
     settings = {
-        "generator": "pats.synth", "version": __version__, "format_version": FORMAT_VERSION, "seed": seed,
-        "speakers": [s.name for s in style_list], "minutes": minutes, "faults": faults, "coupling": coupling,
-        "speech": source, "noise": asdict(noise), "frame_size": list(FRAME_SIZE),
-        "envelope_rate": sp.ENVELOPE_RATE, "fps_choices": list(FPS_CHOICES),
-        "counts": {"videos": len(writer.video_rows), "intervals": len(writer.interval_rows),
-                   "frames": writer.n_frames, "audio_seconds": round(writer.audio_seconds, 6),
-                   "faults": len(fault_rows)},
+        "generator": "pats.synth",
+        "version": __version__,
+        "format_version": FORMAT_VERSION,
+        "seed": seed,
+        "speakers": [s.name for s in style_list],
+        "minutes": minutes,
+        "faults": faults,
+        "coupling": coupling,
+        "speech": source,
+        "noise": asdict(noise),
+        "frame_size": list(FRAME_SIZE),
+        "envelope_rate": sp.ENVELOPE_RATE,
+        "fps_choices": list(FPS_CHOICES),
+        "counts": {
+            "videos": len(writer.video_rows),
+            "intervals": len(writer.interval_rows),
+            "frames": writer.n_frames,
+            "audio_seconds": round(writer.audio_seconds, 6),
+            "faults": len(fault_rows),
+        },
     }
     synth_json = out / "synth.json"
     synth_json.write_text(json.dumps(settings, indent=2) + "\n", encoding="utf-8")
     return SynthReport(
-        out=out, intervals_csv=out / "intervals.csv", videos_csv=out / "videos.csv", truth_h5=truth_path,
-        styles_json=styles_json, synth_json=synth_json, faults_csv=faults_csv,
-        speakers=[s.name for s in style_list], n_videos=len(writer.video_rows),
-        n_intervals=len(writer.interval_rows), n_frames=writer.n_frames, audio_seconds=writer.audio_seconds,
-        n_faults=len(fault_rows), speech=source, faults=fault_rows, elapsed_s=time.perf_counter() - t0,
+        out=out,
+        intervals_csv=out / "intervals.csv",
+        videos_csv=out / "videos.csv",
+        truth_h5=truth_path,
+        styles_json=styles_json,
+        synth_json=synth_json,
+        faults_csv=faults_csv,
+        speakers=[s.name for s in style_list],
+        n_videos=len(writer.video_rows),
+        n_intervals=len(writer.interval_rows),
+        n_frames=writer.n_frames,
+        audio_seconds=writer.audio_seconds,
+        n_faults=len(fault_rows),
+        speech=source,
+        faults=fault_rows,
+        elapsed_s=time.perf_counter() - t0,
     )
 
 
 def _truth_header(h5: h5py.File, styles: Sequence[Style], seed: int, coupling: float) -> None:
-    h5.attrs.update({"coupling": coupling,
-        "generator": "pats.synth", "version": __version__, "format_version": FORMAT_VERSION, "seed": seed,
-        "frame_size": np.array(FRAME_SIZE), "envelope_rate": sp.ENVELOPE_RATE,
-        "joint_names": json.dumps(list(sk.JOINTS)),
-        "lag_s": json.dumps({s.name: s.lag_s for s in styles}),
-    })
+    h5.attrs.update(
+        {
+            "coupling": coupling,
+            "generator": "pats.synth",
+            "version": __version__,
+            "format_version": FORMAT_VERSION,
+            "seed": seed,
+            "frame_size": np.array(FRAME_SIZE),
+            "envelope_rate": sp.ENVELOPE_RATE,
+            "joint_names": json.dumps(list(sk.JOINTS)),
+            "lag_s": json.dumps({s.name: s.lag_s for s in styles}),
+        }
+    )
     g = h5.create_group("speakers")
     for s in styles:
         sg = g.create_group(s.name)
-        sg.attrs.update({
-            "lag_s": s.lag_s, "primary_arm": s.primary_arm, "frequency": s.frequency,
-            "orientation": s.orientation, "posture": s.posture, "shoulder_px": s.shoulder_px,
-            "repertoire": json.dumps(list(s.repertoire)), "style": json.dumps(s.to_dict()),
-        })
+        sg.attrs.update(
+            {
+                "lag_s": s.lag_s,
+                "primary_arm": s.primary_arm,
+                "frequency": s.frequency,
+                "orientation": s.orientation,
+                "posture": s.posture,
+                "shoulder_px": s.shoulder_px,
+                "repertoire": json.dumps(list(s.repertoire)),
+                "style": json.dumps(s.to_dict()),
+            }
+        )
 
 
 def _styles_doc(styles: Sequence[Style]) -> dict:
@@ -409,5 +479,5 @@ def _styles_doc(styles: Sequence[Style]) -> dict:
         "speakers": {s.name: s.to_dict() for s in styles},
         "shapes": {name: asdict(shape) for name, shape in SHAPES.items()},
         "shape_doc": "wrist displacement of a stroke, arm-local (out, down, forward) shoulder lengths: "
-                     "wind-up point, stroke end (apex), path bulge; hand curl per finger, roll (rad), spread",
+        "wind-up point, stroke end (apex), path bulge; hand curl per finger, roll (rad), spread",
     }

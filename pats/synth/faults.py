@@ -1,4 +1,5 @@
 """Deliberately broken inputs, each in an extra small video so that nothing else in the corpus is harmed."""
+
 from __future__ import annotations
 
 import os
@@ -71,15 +72,24 @@ def apply_fault(writer: CorpusWriter, fp: FaultPlan) -> list[dict]:
     n_frames = int(round(8.0 * fps))
     a, b = int(round(1.0 * fps)), int(round(5.5 * fps))
     video = f"{fp.style.name}_fault{fp.index:02d}"
-    spec = VideoSpec(0, fp.style, video, f"{video}.mp4", "train", fps, n_frames, [(a, b)],
-                     (fp.seed, 1000, fp.index), fault=fp.code)
+    spec = VideoSpec(
+        0, fp.style, video, f"{video}.mp4", "train", fps, n_frames, [(a, b)], (fp.seed, 1000, fp.index), fault=fp.code
+    )
     writer.render(spec, nobody=fp.code == "no_person")
     code = fp.code
     rows: list[dict] = []
 
     def fault(row: int, file: str, what: str | None = None) -> None:
-        rows.append({"row": row, "interval_id": writer.interval_rows[row]["interval_id"], "fault": what or FAULT_DESCRIPTION[code],
-                     "file": file, "code": code, "expect": FAULT_EXPECT[code]})
+        rows.append(
+            {
+                "row": row,
+                "interval_id": writer.interval_rows[row]["interval_id"],
+                "fault": what or FAULT_DESCRIPTION[code],
+                "file": file,
+                "code": code,
+                "expect": FAULT_EXPECT[code],
+            }
+        )
 
     if code == "json_invalid":
         r = writer.add_row(spec, a, b)

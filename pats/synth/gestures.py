@@ -6,6 +6,7 @@ x = X cos(yaw) + Z sin(yaw). Wrist targets are the speaker's hold/rest position 
 per stroke; elbows come from two-link IK in 3-D; hands are a 21-point template laid along the projected
 forearm, with finger curl, spread and roll.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -24,8 +25,20 @@ HEAD_DROP = 0.95
 
 #: BODY_25 keypoints outside the PATS skeleton (the 10 PATS body joints come from `skeleton.OPENPOSE_BODY`).
 BODY25_EXTRA: dict[str, int] = {
-    "MidHip": 8, "RHip": 9, "RKnee": 10, "RAnkle": 11, "LHip": 12, "LKnee": 13, "LAnkle": 14,
-    "REar": 17, "LEar": 18, "LBigToe": 19, "LSmallToe": 20, "LHeel": 21, "RBigToe": 22, "RSmallToe": 23,
+    "MidHip": 8,
+    "RHip": 9,
+    "RKnee": 10,
+    "RAnkle": 11,
+    "LHip": 12,
+    "LKnee": 13,
+    "LAnkle": 14,
+    "REar": 17,
+    "LEar": 18,
+    "LBigToe": 19,
+    "LSmallToe": 20,
+    "LHeel": 21,
+    "RBigToe": 22,
+    "RSmallToe": 23,
     "RHeel": 24,
 }
 BODY25_SIZE = 25
@@ -47,7 +60,9 @@ class Shape:
 SHAPES: dict[str, Shape] = {
     "beat": Shape((0.0, -0.5, 0.0), (0.05, 0.45, 0.08), curl=(0.3, 0.5, 0.6, 0.65, 0.7), roll=0.3),
     "sweep": Shape((-0.65, -0.08, 0.0), (0.9, -0.18, -0.15), curl=(0.1, 0.15, 0.2, 0.25, 0.3), roll=1.2),
-    "circle": Shape((0.38, -0.38, 0.0), (-0.33, 0.38, 0.0), bulge=(0.38, 0.36, 0.15), curl=(0.3, 0.35, 0.4, 0.45, 0.5), roll=0.8),
+    "circle": Shape(
+        (0.38, -0.38, 0.0), (-0.33, 0.38, 0.0), bulge=(0.38, 0.36, 0.15), curl=(0.3, 0.35, 0.4, 0.45, 0.5), roll=0.8
+    ),
     "point": Shape((-0.15, 0.3, -0.3), (0.38, -0.75, 0.5), curl=(0.8, 0.0, 0.95, 0.95, 0.95), roll=0.2),
     "open_palm": Shape((-0.3, 0.38, -0.15), (0.68, -0.45, 0.3), curl=(0.0, 0.0, 0.0, 0.0, 0.0), roll=1.45, spread=1.0),
     "chop": Shape((-0.08, -0.68, 0.15), (0.12, 0.52, 0.15), curl=(0.1, 0.05, 0.05, 0.05, 0.05), roll=0.0),
@@ -109,8 +124,9 @@ def _phases(half_width: float, stroke_s: float = STROKE_PHASE_S) -> tuple[float,
     return s, s, min(s + 0.12, 0.6)
 
 
-def shape_displacement(shape: Shape, u: np.ndarray, half_width: float = 0.3,
-                       stroke_s: float = STROKE_PHASE_S) -> np.ndarray:
+def shape_displacement(
+    shape: Shape, u: np.ndarray, half_width: float = 0.3, stroke_s: float = STROKE_PHASE_S
+) -> np.ndarray:
     """Arm-local wrist displacement (len(u), 3) of a stroke at normalised time u in [-1, 1]; fastest at u=0.
 
     Preparation (rest of the window before the stroke) winds up to `wind`; the stroke phase
@@ -135,14 +151,22 @@ def _engagement(u: np.ndarray, half_width: float = 0.3, stroke_s: float = STROKE
     return np.where(u < -s0, ramp_in, np.where(u < r0, 1.0, ramp_out)) * (np.abs(u) <= 1)
 
 
-def detect_strokes(envelope: np.ndarray, audio: np.ndarray, sr: int, style: Style, duration: float,
-                   rng: np.random.Generator, rate: float = ENVELOPE_RATE) -> Strokes:
+def detect_strokes(
+    envelope: np.ndarray,
+    audio: np.ndarray,
+    sr: int,
+    style: Style,
+    duration: float,
+    rng: np.random.Generator,
+    rate: float = ENVELOPE_RATE,
+) -> Strokes:
     """Strokes at the loudness peaks of `envelope`: selection by the style's frequency, lag, amplitude, shape."""
     win = np.hanning(7)
     env = np.convolve(envelope.astype(np.float64), win / win.sum(), mode="same")
     peaks, _ = signal.find_peaks(env, height=0.25, prominence=0.03)
-    empty = Strokes(np.zeros(0), np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0),
-                    np.zeros(0, dtype=bool))
+    empty = Strokes(
+        np.zeros(0), np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0), np.zeros(0, dtype=bool)
+    )
     if len(peaks) == 0:
         return empty
     heights = env[peaks]
@@ -178,8 +202,14 @@ def detect_strokes(envelope: np.ndarray, audio: np.ndarray, sr: int, style: Styl
     left = np.concatenate([[np.inf], gaps])
     right = np.concatenate([gaps, [np.inf]])
     half_width = np.maximum(np.minimum(style.effective_half_width_s, 0.5 * np.minimum(left, right)), 0.12)
-    return Strokes(time=time, peak_time=peak_time, shape=shape, amplitude=amplitude, half_width=half_width,
-                   audio=np.ones(len(time), dtype=bool))
+    return Strokes(
+        time=time,
+        peak_time=peak_time,
+        shape=shape,
+        amplitude=amplitude,
+        half_width=half_width,
+        audio=np.ones(len(time), dtype=bool),
+    )
 
 
 def _smooth_noise(rng: np.random.Generator, n: int, fps: float, cutoff_hz: float, dims: int) -> np.ndarray:
@@ -217,8 +247,8 @@ def _two_link_ik(shoulder: np.ndarray, target: np.ndarray, pole: np.ndarray) -> 
     reach = np.clip(dist, abs(UPPER_ARM - FOREARM) + 0.05, 0.985 * (UPPER_ARM + FOREARM))
     u = d / np.maximum(dist, 1e-9)
     wrist = shoulder + u * reach
-    a = (UPPER_ARM ** 2 - FOREARM ** 2 + reach ** 2) / (2.0 * reach)
-    r = np.sqrt(np.maximum(UPPER_ARM ** 2 - a ** 2, 0.0))
+    a = (UPPER_ARM**2 - FOREARM**2 + reach**2) / (2.0 * reach)
+    r = np.sqrt(np.maximum(UPPER_ARM**2 - a**2, 0.0))
     v = pole - (pole * u).sum(axis=1, keepdims=True) * u
     v /= np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-9)
     elbow = shoulder + a * u + r * v
@@ -226,16 +256,24 @@ def _two_link_ik(shoulder: np.ndarray, target: np.ndarray, pole: np.ndarray) -> 
 
 
 # Hand template, units of hand length, local axes (along forearm, width towards the thumb, palm normal).
-_FINGER_BASES = np.array([
-    [0.10, 0.12, 0.0],  # thumb CMC
-    [0.45, 0.12, 0.0],  # index MCP
-    [0.47, 0.03, 0.0],  # middle
-    [0.45, -0.06, 0.0],  # ring
-    [0.41, -0.14, 0.0],  # little
-])
-_FINGER_SEGMENTS = np.array([
-    [0.14, 0.11, 0.10], [0.22, 0.13, 0.10], [0.24, 0.14, 0.10], [0.22, 0.13, 0.10], [0.17, 0.10, 0.09],
-])
+_FINGER_BASES = np.array(
+    [
+        [0.10, 0.12, 0.0],  # thumb CMC
+        [0.45, 0.12, 0.0],  # index MCP
+        [0.47, 0.03, 0.0],  # middle
+        [0.45, -0.06, 0.0],  # ring
+        [0.41, -0.14, 0.0],  # little
+    ]
+)
+_FINGER_SEGMENTS = np.array(
+    [
+        [0.14, 0.11, 0.10],
+        [0.22, 0.13, 0.10],
+        [0.24, 0.14, 0.10],
+        [0.22, 0.13, 0.10],
+        [0.17, 0.10, 0.09],
+    ]
+)
 _FINGER_SPLAY = np.array([0.75, 0.08, 0.0, -0.08, -0.18])
 _CURL_ANGLES = np.array([0.9, 1.4, 0.9])
 
@@ -252,7 +290,9 @@ def hand_points(curl: np.ndarray, spread: np.ndarray) -> np.ndarray:
         pts[:, 1 + 4 * f] = pos
         for j in range(3):
             cum = cum + curl[:, f] * _CURL_ANGLES[j] * (0.6 if f == 0 else 1.0)
-            step = _FINGER_SEGMENTS[f, j] * (np.cos(cum)[:, None] * direction + np.sin(cum)[:, None] * np.array([0.0, 0.0, -1.0]))
+            step = _FINGER_SEGMENTS[f, j] * (
+                np.cos(cum)[:, None] * direction + np.sin(cum)[:, None] * np.array([0.0, 0.0, -1.0])
+            )
             pos = pos + step
             pts[:, 2 + 4 * f + j] = pos
     return pts
@@ -309,20 +349,28 @@ def independent_strokes(strokes: Strokes, shift_s: float, duration: float, lag_s
     time = np.mod(strokes.time + shift_s, duration)
     order = np.argsort(time, kind="stable")
     time = time[order]
-    return Strokes(time=time, peak_time=time - lag_s, shape=strokes.shape[order],
-                   amplitude=strokes.amplitude[order], half_width=strokes.half_width[order],
-                   audio=np.zeros(len(time), dtype=bool))
+    return Strokes(
+        time=time,
+        peak_time=time - lag_s,
+        shape=strokes.shape[order],
+        amplitude=strokes.amplitude[order],
+        half_width=strokes.half_width[order],
+        audio=np.zeros(len(time), dtype=bool),
+    )
 
 
-def mix_strokes(audio: Strokes, other: Strokes, coupling: float, rng: np.random.Generator,
-                max_half_width: float) -> Strokes:
+def mix_strokes(
+    audio: Strokes, other: Strokes, coupling: float, rng: np.random.Generator, max_half_width: float
+) -> Strokes:
     """Each audio-driven stroke kept with probability ``coupling``, each independent one with 1 - coupling;
     the half-widths shrink where strokes of the two trains come close, as in `detect_strokes`."""
     keep_a = rng.random(len(audio.time)) < coupling
     keep_o = rng.random(len(other.time)) >= coupling
     parts = [(audio, keep_a), (other, keep_o)]
-    cat = {f: np.concatenate([getattr(s, f)[k] for s, k in parts])
-           for f in ("time", "peak_time", "shape", "amplitude", "half_width", "audio")}
+    cat = {
+        f: np.concatenate([getattr(s, f)[k] for s, k in parts])
+        for f in ("time", "peak_time", "shape", "amplitude", "half_width", "audio")
+    }
     order = np.argsort(cat["time"], kind="stable")
     cat = {f: v[order] for f, v in cat.items()}
     gaps = np.diff(cat["time"])
@@ -345,9 +393,18 @@ class _Drive:
     free: bool
 
 
-def render_gestures(style: Style, plan: SpeechPlan, envelope: np.ndarray, audio: np.ndarray, sr: int,
-                    fps: float, n_frames: int, rng: np.random.Generator,
-                    frame_size: tuple[int, int], coupling: float = 1.0) -> GestureTrack:
+def render_gestures(
+    style: Style,
+    plan: SpeechPlan,
+    envelope: np.ndarray,
+    audio: np.ndarray,
+    sr: int,
+    fps: float,
+    n_frames: int,
+    rng: np.random.Generator,
+    frame_size: tuple[int, int],
+    coupling: float = 1.0,
+) -> GestureTrack:
     """The clean motion of one video: strokes from the audio, then the 52-joint pose and the OpenPose extras.
 
     ``coupling`` (0-1) is the share of the strokes and of the gesture-space engagement that the audio
@@ -384,37 +441,82 @@ def render_gestures(style: Style, plan: SpeechPlan, envelope: np.ndarray, audio:
     # free motion (never audio-determined): slow posture shifts of the gesture space, gesticulation wander
     sec_axes = style.effective_secondary_axes
     axes = {arm: np.array(style.wander_axes if primary[arm] else sec_axes) for arm in arms}
-    free_noise = {arm: (style.posture_shift * axes[arm] * _smooth_noise(rng, n, fps, 0.08, 3),
-                        style.wander * axes[arm] * _smooth_noise(rng, n, fps, 0.5, 3),
-                        0.035 * _smooth_noise(rng, n, fps, 0.2, 3),
-                        np.deg2rad(style.hand_flex_deg) * _smooth_noise(rng, n, fps, 0.8, 1)[:, 0],
-                        _ELBOW_FLARE * _smooth_noise(rng, n, fps, 0.3, 1)[:, 0]) for arm in arms}
+    free_noise = {
+        arm: (
+            style.posture_shift * axes[arm] * _smooth_noise(rng, n, fps, 0.08, 3),
+            style.wander * axes[arm] * _smooth_noise(rng, n, fps, 0.5, 3),
+            0.035 * _smooth_noise(rng, n, fps, 0.2, 3),
+            np.deg2rad(style.hand_flex_deg) * _smooth_noise(rng, n, fps, 0.8, 1)[:, 0],
+            _ELBOW_FLARE * _smooth_noise(rng, n, fps, 0.3, 1)[:, 0],
+        )
+        for arm in arms
+    }
     head_noise = (0.08 * _smooth_noise(rng, n, fps, 0.15, 1)[:, 0], 0.03 * _smooth_noise(rng, n, fps, 0.3, 1)[:, 0])
 
     def render(drive: _Drive) -> dict:
         yaw = np.deg2rad(style.effective_yaw_deg + (yaw_drift if drive.free else np.zeros(n)))
         sw = sway if drive.free else np.zeros_like(sway)
-        neck_px = np.stack([style.neck_xy[0] + off[0] + scale * sw[:, 0],
-                            style.neck_xy[1] + off[1] + scale * 0.5 * sw[:, 1]], axis=1)
-        return _render_body(style, drive, t, fps, n, scale, neck_px, yaw, envelope, shapes, arms,
-                            primary, rest, hold, sec_gain, free_noise, head_noise, frame_size)
+        neck_px = np.stack(
+            [style.neck_xy[0] + off[0] + scale * sw[:, 0], style.neck_xy[1] + off[1] + scale * 0.5 * sw[:, 1]], axis=1
+        )
+        return _render_body(
+            style,
+            drive,
+            t,
+            fps,
+            n,
+            scale,
+            neck_px,
+            yaw,
+            envelope,
+            shapes,
+            arms,
+            primary,
+            rest,
+            hold,
+            sec_gain,
+            free_noise,
+            head_noise,
+            frame_size,
+        )
 
     full = render(_Drive(strokes, stroke_jitter, act, True))
     driven_only = Strokes(**{f: getattr(strokes, f)[strokes.audio] for f in _STROKE_FIELDS})
     oracle = render(_Drive(driven_only, stroke_jitter[strokes.audio], act_oracle, False))
     return GestureTrack(
-        strokes=strokes, pose=full["pose"], body25=full["body25"], body25_visible=full["visible"],
-        face=full["face"], wrist_speed=full["wrist_speed"], shoulder_px=scale, neck_offset=off, activity=act,
+        strokes=strokes,
+        pose=full["pose"],
+        body25=full["body25"],
+        body25_visible=full["visible"],
+        face=full["face"],
+        wrist_speed=full["wrist_speed"],
+        shoulder_px=scale,
+        neck_offset=off,
+        activity=act,
         oracle=oracle["pose"],
     )
 
 
-def _render_body(style: Style, drive: _Drive, t: np.ndarray, fps: float, n: int, scale: float, neck_px: np.ndarray,
-                 yaw: np.ndarray, envelope: np.ndarray, shapes: list[Shape], arms: dict[str, float],
-                 primary: dict[str, bool], rest: np.ndarray, hold: np.ndarray, sec_gain: float,
-                 free_noise: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]],
-                 head_noise: tuple[np.ndarray, np.ndarray],
-                 frame_size: tuple[int, int]) -> dict:
+def _render_body(
+    style: Style,
+    drive: _Drive,
+    t: np.ndarray,
+    fps: float,
+    n: int,
+    scale: float,
+    neck_px: np.ndarray,
+    yaw: np.ndarray,
+    envelope: np.ndarray,
+    shapes: list[Shape],
+    arms: dict[str, float],
+    primary: dict[str, bool],
+    rest: np.ndarray,
+    hold: np.ndarray,
+    sec_gain: float,
+    free_noise: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]],
+    head_noise: tuple[np.ndarray, np.ndarray],
+    frame_size: tuple[int, int],
+) -> dict:
     """Pose, BODY_25, visibility, face and wrist speed of one rendering of a video's motion."""
     strokes, act = drive.strokes, drive.act
     # per-stroke displacement (arm-local) and engagement, evaluated once on each stroke's window
@@ -468,7 +570,9 @@ def _render_body(style: Style, drive: _Drive, t: np.ndarray, fps: float, n: int,
     # head: nods with the strokes, slow looking around
     head_yaw = head_noise[0] if drive.free else np.zeros(n)
     pitch = nod + (head_noise[1] if drive.free else 0.0)
-    head_pts = np.array([[0.0, 0.05, 0.5], [-0.2, -0.14, 0.38], [0.2, -0.14, 0.38], [-0.46, -0.06, -0.05], [0.46, -0.06, -0.05]])
+    head_pts = np.array(
+        [[0.0, 0.05, 0.5], [-0.2, -0.14, 0.38], [0.2, -0.14, 0.38], [-0.46, -0.06, -0.05], [0.46, -0.06, -0.05]]
+    )
     head = _rotate_head(head_pts, pitch, head_yaw) + np.array([0.0, -HEAD_DROP, 0.05])
     body["Nose"], body["REye"], body["LEye"], body["REar"], body["LEar"] = (head[:, i] for i in range(5))
     face3 = _rotate_head(_FACE, pitch, head_yaw) + np.array([0.0, -HEAD_DROP, 0.05])
@@ -479,7 +583,9 @@ def _render_body(style: Style, drive: _Drive, t: np.ndarray, fps: float, n: int,
     standing = style.posture == "standing"
     hip_y = 3.0
     legs = {
-        "MidHip": (0.0, hip_y, 0.0), "RHip": (-0.58, hip_y, 0.0), "LHip": (0.58, hip_y, 0.0),
+        "MidHip": (0.0, hip_y, 0.0),
+        "RHip": (-0.58, hip_y, 0.0),
+        "LHip": (0.58, hip_y, 0.0),
         "RKnee": (-0.55, 5.2, 0.05) if standing else (-0.62, 3.15, 1.6),
         "LKnee": (0.55, 5.2, 0.05) if standing else (0.62, 3.15, 1.6),
         "RAnkle": (-0.55, 7.3, -0.05) if standing else (-0.6, 5.0, 1.7),

@@ -4,6 +4,7 @@ The files look like OpenPose 1.3+ `--write_json` output: one file per source fra
 face (210, or zeros, or an empty list), both hands (63 each), numbers printed like a C++ ostream
 (6 significant digits), undetected points as 0,0,0.
 """
+
 from __future__ import annotations
 
 import os
@@ -48,8 +49,16 @@ class Noise:
     def heavy(cls) -> Noise:
         """Several times the default amounts, for robustness tests."""
         d = cls()
-        return replace(d, body_jitter_px=3.0, hand_jitter_px=5.0, joint_drop=0.04, hand_missing=0.2,
-                       hand_point_drop=0.06, no_person=0.02, second_person=0.05)
+        return replace(
+            d,
+            body_jitter_px=3.0,
+            hand_jitter_px=5.0,
+            joint_drop=0.04,
+            hand_missing=0.2,
+            hand_point_drop=0.06,
+            no_person=0.02,
+            second_person=0.05,
+        )
 
     def is_none(self) -> bool:
         """True when every noise amount is zero."""
@@ -58,8 +67,16 @@ class Noise:
 
 # Mean confidences, read off real OpenPose output (PATS pose/confidence: body about 0.7-0.9, hands lower).
 _BODY_MEAN = {
-    "Neck": 0.82, "RShoulder": 0.70, "RElbow": 0.71, "RWrist": 0.74, "LShoulder": 0.70, "LElbow": 0.69,
-    "LWrist": 0.68, "Nose": 0.89, "REye": 0.89, "LEye": 0.88,
+    "Neck": 0.82,
+    "RShoulder": 0.70,
+    "RElbow": 0.71,
+    "RWrist": 0.74,
+    "LShoulder": 0.70,
+    "LElbow": 0.69,
+    "LWrist": 0.68,
+    "Nose": 0.89,
+    "REye": 0.89,
+    "LEye": 0.88,
 }
 _EXTRA_MEAN = {"MidHip": 0.55, "RHip": 0.52, "LHip": 0.52, "RKnee": 0.45, "LKnee": 0.45, "REar": 0.78, "LEar": 0.78}
 _HAND_MEAN = {"R": 0.66, "L": 0.52}
@@ -95,7 +112,7 @@ def _bursts(rng: np.random.Generator, n: int, dims: int, p: float, mean_len: flo
     starts = np.argwhere(rng.random((n, dims)) < p / mean_len)
     lengths = rng.geometric(1.0 / mean_len, len(starts))
     for (i, j), L in zip(starts, lengths):
-        out[i: i + L, j] = True
+        out[i : i + L, j] = True
     return out
 
 
@@ -113,8 +130,9 @@ class Observation:
     second_person: tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray] | None
 
 
-def observe(track: GestureTrack, noise: Noise, rng: np.random.Generator, face_mode: str,
-            frame_size: tuple[int, int]) -> Observation:
+def observe(
+    track: GestureTrack, noise: Noise, rng: np.random.Generator, face_mode: str, frame_size: tuple[int, int]
+) -> Observation:
     """Confidences and noise for the clean track: what the JSON of each frame will say."""
     n = track.pose.shape[0]
     W, H = frame_size
@@ -123,7 +141,9 @@ def observe(track: GestureTrack, noise: Noise, rng: np.random.Generator, face_mo
 
     # body confidences: per-joint mean, slow wander, frame noise, lower for the far side of a turned body
     means = _body_means()
-    conf = means[None, :] + spread * (0.05 * _ar1(rng, n, BODY25_SIZE, 0.95) + 0.045 * rng.standard_normal((n, BODY25_SIZE)))
+    conf = means[None, :] + spread * (
+        0.05 * _ar1(rng, n, BODY25_SIZE, 0.95) + 0.045 * rng.standard_normal((n, BODY25_SIZE))
+    )
     body = np.concatenate([track.body25, np.clip(conf, 0.05, 0.98)[..., None]], axis=-1)
     wrists = [sk.OPENPOSE_BODY["BODY_25"][sk.RWRIST], sk.OPENPOSE_BODY["BODY_25"][sk.LWRIST]]
     body[:, wrists, 2] -= spread * 0.03 * np.minimum(track.wrist_speed, 4.0)  # motion blur
@@ -131,7 +151,9 @@ def observe(track: GestureTrack, noise: Noise, rng: np.random.Generator, face_mo
 
     hands = {}
     for ai, (side, joints) in enumerate((("R", sk.RIGHT_HAND), ("L", sk.LEFT_HAND))):
-        quality = _HAND_MEAN[side] + spread * (0.14 * _ar1(rng, n, 1, 0.9)[:, 0] - 0.04 * np.minimum(track.wrist_speed[:, ai], 4.0))
+        quality = _HAND_MEAN[side] + spread * (
+            0.14 * _ar1(rng, n, 1, 0.9)[:, 0] - 0.04 * np.minimum(track.wrist_speed[:, ai], 4.0)
+        )
         c = quality[:, None] + spread * (_HAND_POINT_OFFSET[None, :] + 0.16 * rng.standard_normal((n, 21)))
         hands[side] = np.concatenate([pose[:, list(joints)], np.clip(c, 0.02, 0.95)[..., None]], axis=-1)
 
@@ -193,12 +215,25 @@ def observe(track: GestureTrack, noise: Noise, rng: np.random.Generator, face_mo
         other = _second_person(body, hands, face, rng, frame_size)
     for arr in [body, hands["R"], hands["L"]] + ([face] if face is not None else []):
         arr[no_person] = 0.0
-    return Observation(body=body, face=face, hand_left=hands["L"], hand_right=hands["R"], no_person=no_person,
-                       second=second, second_first=second_first, second_person=other)
+    return Observation(
+        body=body,
+        face=face,
+        hand_left=hands["L"],
+        hand_right=hands["R"],
+        no_person=no_person,
+        second=second,
+        second_first=second_first,
+        second_person=other,
+    )
 
 
-def _second_person(body: np.ndarray, hands: dict[str, np.ndarray], face: np.ndarray | None, rng: np.random.Generator,
-                   frame_size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray]:
+def _second_person(
+    body: np.ndarray,
+    hands: dict[str, np.ndarray],
+    face: np.ndarray | None,
+    rng: np.random.Generator,
+    frame_size: tuple[int, int],
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray]:
     """Someone else in the frame: a smaller, dimmer copy of the speaker on the other side, nearly still."""
     W, H = frame_size
     neck_op = sk.OPENPOSE_BODY["BODY_25"][sk.NECK]
@@ -239,8 +274,14 @@ def _person_template(face: str) -> str:
 
     face_block = block(210) if face != "off" else ""
     return (
-        '{"person_id":[-1],"pose_keypoints_2d":[' + block(75) + '],"face_keypoints_2d":[' + face_block
-        + '],"hand_left_keypoints_2d":[' + block(63) + '],"hand_right_keypoints_2d":[' + block(63)
+        '{"person_id":[-1],"pose_keypoints_2d":['
+        + block(75)
+        + '],"face_keypoints_2d":['
+        + face_block
+        + '],"hand_left_keypoints_2d":['
+        + block(63)
+        + '],"hand_right_keypoints_2d":['
+        + block(63)
         + '],"pose_keypoints_3d":[],"face_keypoints_3d":[],"hand_left_keypoints_3d":[],"hand_right_keypoints_3d":[]}'
     )
 

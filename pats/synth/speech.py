@@ -5,6 +5,7 @@ with a declining contour per phrase, three formant resonances per vowel, noise b
 syllable-rate loudness modulation, near-silent pauses). "espeak-ng": each word spoken by espeak-ng
 (when installed), placed on the same phrase/pause plan, so the word times come from the synthesised audio.
 """
+
 from __future__ import annotations
 
 import io
@@ -194,10 +195,16 @@ def plan_speech(duration: float, style: Style, rng: np.random.Generator) -> Spee
         t = _q(p_end + pause)
     syl = np.array(syl_rows, dtype=np.float64).reshape(-1, 3)
     return SpeechPlan(
-        duration=duration, phrases=np.array(phrases, dtype=np.float64).reshape(-1, 2), words=words,
-        word_phrase=np.array(word_phrase, dtype=np.int64), word_syllables=word_syl, syllables=syl,
-        syllable_vowel=np.array(syl_vowel, dtype=np.int64), syllable_stress=np.array(syl_stress, dtype=bool),
-        syllable_gain=np.array(syl_gain, dtype=np.float64), phones=phones,
+        duration=duration,
+        phrases=np.array(phrases, dtype=np.float64).reshape(-1, 2),
+        words=words,
+        word_phrase=np.array(word_phrase, dtype=np.int64),
+        word_syllables=word_syl,
+        syllables=syl,
+        syllable_vowel=np.array(syl_vowel, dtype=np.int64),
+        syllable_stress=np.array(syl_stress, dtype=bool),
+        syllable_gain=np.array(syl_gain, dtype=np.float64),
+        phones=phones,
     )
 
 
@@ -316,7 +323,7 @@ def spectral_brightness(audio: np.ndarray, sr: int, times: np.ndarray, win_s: fl
     w = np.hanning(2 * half)
     for k, t in enumerate(times):
         c = int(round(t * sr))
-        seg = audio[max(c - half, 0): c + half]
+        seg = audio[max(c - half, 0) : c + half]
         if len(seg) < 2 * half:
             seg = np.pad(seg, (0, 2 * half - len(seg)))
         spec = np.abs(np.fft.rfft(seg * w, nfft))[band]
@@ -351,7 +358,8 @@ class EspeakVoice:
             assert self._exe is not None  # __init__ raised otherwise
             wav = subprocess.run(
                 [self._exe, "-v", self.voice, "-s", str(self.speed), "-p", str(self.pitch), "--stdout", text],
-                check=True, capture_output=True,
+                check=True,
+                capture_output=True,
             ).stdout
             x, sr0 = sf.read(io.BytesIO(wav), dtype="float64")
             if x.ndim > 1:
@@ -359,7 +367,7 @@ class EspeakVoice:
             env = np.abs(x)
             thr = 0.02 * env.max() if env.size else 0.0
             idx = np.nonzero(env > thr)[0]
-            x = x[idx[0]: idx[-1] + 1] if idx.size else x[:0]
+            x = x[idx[0] : idx[-1] + 1] if idx.size else x[:0]
             from math import gcd
 
             g = gcd(int(sr0), int(self.sr))
@@ -387,7 +395,7 @@ def espeak_speech(plan: SpeechPlan, voice: EspeakVoice, rng: np.random.Generator
             i0 = int(round(a * sr))
             if b > plan.duration - 0.3 or i0 + len(x) > n:
                 break
-            out[i0: i0 + len(x)] += x
+            out[i0 : i0 + len(x)] += x
             words.append((text, a, b))
             word_phrase.append(len(phrases))
             phones.append([(f"{text}_S", round(b - a, 6))])
@@ -403,9 +411,16 @@ def espeak_speech(plan: SpeechPlan, voice: EspeakVoice, rng: np.random.Generator
         out *= 0.5 / peak
     out += 2e-4 * rng.standard_normal(n)
     new = SpeechPlan(
-        duration=plan.duration, phrases=np.array(phrases, dtype=np.float64).reshape(-1, 2), words=words,
-        word_phrase=np.array(word_phrase, dtype=np.int64), word_syllables=[(0, 0)] * len(words),
-        syllables=np.zeros((0, 3)), syllable_vowel=np.zeros(0, dtype=np.int64),
-        syllable_stress=np.zeros(0, dtype=bool), syllable_gain=np.zeros(0), source="espeak-ng", phones=phones,
+        duration=plan.duration,
+        phrases=np.array(phrases, dtype=np.float64).reshape(-1, 2),
+        words=words,
+        word_phrase=np.array(word_phrase, dtype=np.int64),
+        word_syllables=[(0, 0)] * len(words),
+        syllables=np.zeros((0, 3)),
+        syllable_vowel=np.zeros(0, dtype=np.int64),
+        syllable_stress=np.zeros(0, dtype=bool),
+        syllable_gain=np.zeros(0),
+        source="espeak-ng",
+        phones=phones,
     )
     return new, np.clip(out, -1.0, 1.0).astype(np.float32)

@@ -1,4 +1,5 @@
 """Word-timing files in the four formats the corpus uses: Praat TextGrid (long and short), Gentle JSON, CSV."""
+
 from __future__ import annotations
 
 import json
@@ -43,17 +44,29 @@ def textgrid_long(words: Words, phones: Phones, duration: float) -> str:
     """Praat TextGrid, long (verbose) text format, tiers "words" and "phones"."""
     tiers = [("words", _tier_intervals(words, duration)), ("phones", _phone_intervals(words, phones, duration))]
     lines = [
-        'File type = "ooTextFile"', 'Object class = "TextGrid"', "",
-        "xmin = 0 ", f"xmax = {_num(duration)} ", "tiers? <exists> ", f"size = {len(tiers)} ", "item []: ",
+        'File type = "ooTextFile"',
+        'Object class = "TextGrid"',
+        "",
+        "xmin = 0 ",
+        f"xmax = {_num(duration)} ",
+        "tiers? <exists> ",
+        f"size = {len(tiers)} ",
+        "item []: ",
     ]
     for ti, (name, items) in enumerate(tiers, 1):
         lines += [
-            f"    item [{ti}]:", '        class = "IntervalTier" ', f'        name = "{name}" ',
-            "        xmin = 0 ", f"        xmax = {_num(duration)} ", f"        intervals: size = {len(items)} ",
+            f"    item [{ti}]:",
+            '        class = "IntervalTier" ',
+            f'        name = "{name}" ',
+            "        xmin = 0 ",
+            f"        xmax = {_num(duration)} ",
+            f"        intervals: size = {len(items)} ",
         ]
         for k, (a, b, text) in enumerate(items, 1):
             lines += [
-                f"        intervals [{k}]:", f"            xmin = {_num(a)} ", f"            xmax = {_num(b)} ",
+                f"        intervals [{k}]:",
+                f"            xmin = {_num(a)} ",
+                f"            xmax = {_num(b)} ",
                 f'            text = "{text}" ',
             ]
     return "\n".join(lines) + "\n"
@@ -62,7 +75,15 @@ def textgrid_long(words: Words, phones: Phones, duration: float) -> str:
 def textgrid_short(words: Words, phones: Phones, duration: float) -> str:
     """Praat TextGrid, short text format (as Montreal Forced Aligner writes it)."""
     tiers = [("words", _tier_intervals(words, duration)), ("phones", _phone_intervals(words, phones, duration))]
-    lines = ['File type = "ooTextFile"', 'Object class = "TextGrid"', "", "0", _num(duration), "<exists>", str(len(tiers))]
+    lines = [
+        'File type = "ooTextFile"',
+        'Object class = "TextGrid"',
+        "",
+        "0",
+        _num(duration),
+        "<exists>",
+        str(len(tiers)),
+    ]
     for name, items in tiers:
         lines += ['"IntervalTier"', f'"{name}"', "0", _num(duration), str(len(items))]
         for a, b, text in items:
@@ -86,11 +107,18 @@ def gentle_json(words: Words, phones: Phones, phrase_of_word: list[int]) -> str:
     transcript = "".join(pieces)
     items = []
     for (w, a, b), token, (o0, o1), ph in zip(words, tokens, offsets, phones):
-        items.append({
-            "alignedWord": w.lower(), "case": "success", "end": round(b, 2), "endOffset": o1,
-            "phones": [{"duration": round(d, 2), "phone": p} for p, d in ph],
-            "start": round(a, 2), "startOffset": o0, "word": token,
-        })
+        items.append(
+            {
+                "alignedWord": w.lower(),
+                "case": "success",
+                "end": round(b, 2),
+                "endOffset": o1,
+                "phones": [{"duration": round(d, 2), "phone": p} for p, d in ph],
+                "start": round(a, 2),
+                "startOffset": o0,
+                "word": token,
+            }
+        )
     return json.dumps({"transcript": transcript, "words": items}, indent=2, sort_keys=True) + "\n"
 
 
