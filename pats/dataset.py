@@ -196,7 +196,7 @@ class _Ring:
     batch does; so the main process is handed a slot's memory once, its batches' tensors are views of it
     (`_receive`), and the slot is reused when the last of them is gone."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.pid = os.getpid()
         self.token = f"{self.pid}-{id(self)}-{time.monotonic_ns()}"
         self.flags = torch.zeros(RING_SLOTS, dtype=torch.int8).share_memory_()  # 1: a batch in flight
