@@ -4,6 +4,7 @@ import json
 import os
 import pickle
 import shutil
+import time
 
 import h5py
 import numpy as np
@@ -417,6 +418,14 @@ def test_export_of_an_ingested_corpus(tmp_path):
         meta, words = read_meta(h5), corpus.words("a1")
         assert meta["Word"].tolist() == words["word"].tolist()
         assert np.array_equal(meta["end_frame"], words["end_frame"]) and meta["end_frame"].iloc[-1] == T
+    # the same corpus exported again gives the same bytes (no object timestamps in the files)
+    time.sleep(1.1)
+    again = tmp_path / "again"
+    write_release(corpus, again)
+    files = sorted(p.relative_to(out) for p in out.rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(again) for p in again.rglob("*") if p.is_file())
+    for f in files:
+        assert (out / f).read_bytes() == (again / f).read_bytes(), f
 
 
 def test_a_damaged_interval_file_is_reported(release_dir, tmp_path):

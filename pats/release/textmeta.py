@@ -328,7 +328,9 @@ def pytables_group(group: h5py.Group) -> None:
 def _array_node(group: h5py.Group, name: str, data: np.ndarray, tid: h5py.h5t.TypeID | None = None) -> h5py.Dataset:
     tid = tid or h5py.h5t.py_create(data.dtype)
     space = h5py.h5s.create_simple(data.shape)
-    dsid = h5py.h5d.create(group.id, name.encode(), tid, space)
+    dcpl = h5py.h5p.create(h5py.h5p.DATASET_CREATE)
+    dcpl.set_obj_track_times(False)  # HDF5's low-level default stamps the time: the same words, other bytes
+    dsid = h5py.h5d.create(group.id, name.encode(), tid, space, dcpl=dcpl)
     dsid.write(h5py.h5s.ALL, h5py.h5s.ALL, np.ascontiguousarray(data), mtype=tid)
     node = h5py.Dataset(dsid)
     _pytables_node(node, "ARRAY", "2.4")
