@@ -305,6 +305,8 @@ def ingest(
         click.echo(f"  rejected: {r.message()}")
     if len(summary.rejects) > 10:
         click.echo(f"  ... and {len(summary.rejects) - 10} more in {out}/rejects.csv")
+    if summary.ok + summary.partial == 0 and summary.rejects:
+        raise click.ClickException(f"no interval of {raw} was ingested: every one was rejected ({out}/rejects.csv)")
 
 
 @main.command()

@@ -414,3 +414,13 @@ def test_bench_stages_report_progress_in_a_log(work, tmp_path, monkeypatch, caps
     assert re.search(r"train classifier: 3/3 steps \(100%\), [0-9.]+ steps/s, done in \d+s", err), err
     assert re.search(r"permutation test: 3/3 re-pairings \(100%\), [0-9.]+ re-pairings/s, done in \d+s", err), err
     assert re.search(r"load data: 4/4 parts \(100%\), [0-9.]+ parts/s, done in \d+s", err), err
+
+
+def test_an_ingest_that_rejects_every_interval_fails_naming_the_rejects(work, tmp_path):
+    out = tmp_path / "none"
+    result = CliRunner().invoke(main, ["ingest", str(work / "raw"), str(out), "--pattern", "nosuch_*.json"])
+    assert result.exit_code == 1, result.output
+    last = result.output.strip().splitlines()[-1]
+    assert last == f"Error: no interval of {work / 'raw'} was ingested: every one was rejected ({out}/rejects.csv)"
+    rejects = (out / "rejects.csv").read_text().splitlines()
+    assert len(rejects) > 1 and all("keypoints_missing" in r for r in rejects[1:])
