@@ -6,8 +6,10 @@ Ceilings: (1) parsing the same OpenPose JSON alone (read + simdjson + arrays, no
 (2) computing the same log-mels alone on audio decoded beforehand. End to end: `pats ingest` with
 --jobs 1 and --jobs 2 into a fresh folder each time, files in the page cache (one warm-up pass); with
 --dask also `--executor` on a local dask cluster of 2 single-thread worker processes, against the 2-process
-ceilings (the cluster is started and its workers import pats outside the timed part).
-Prints one line and writes benchmarks/results/ingest.json.
+ceilings (the cluster is started and its workers import pats outside the timed part). With --cold, the page
+cache is dropped (`sync; echo 3 > /proc/sys/vm/drop_caches`, which needs root) before every timed run, the
+ceilings' included, so that every file is read from the disk.
+Prints one line and writes benchmarks/results/ingest.json (ingest_cold.json with --cold).
 """
 
 from __future__ import annotations
@@ -79,8 +81,25 @@ def _decode_only(segments: list[tuple[str, float, float]]) -> int:
     return sum(len(audio.read_segment(p, o, d)[0]) for p, o, d in segments)
 
 
+_COLD = {"on": False}
+DROP_CACHES = "/proc/sys/vm/drop_caches"
+
+
+def drop_caches() -> None:
+    """Write the dirty pages out and drop the page cache, when --cold asks for it (root only)."""
+    if not _COLD["on"]:
+        return
+    os.sync()
+    try:
+        with open(DROP_CACHES, "w") as f:
+            f.write("3\n")
+    except OSError as exc:
+        raise SystemExit(f"--cold: cannot drop the page cache ({DROP_CACHES}: {exc.strerror}); run as root") from None
+
+
 def _timed(fn, parts: list, jobs: int) -> float:
     """Seconds for `jobs` processes to run fn over their parts; forked children inherit the parts unpickled."""
+    drop_caches()
     if jobs == 1:
         t0 = time.perf_counter()
         fn(parts[0])
@@ -102,6 +121,7 @@ def _end_to_end(raw: Path, work: Path, repeats: int, **kwargs) -> tuple[float, o
     runs = []
     for r in range(repeats):
         out = work / f"out{r}"
+        drop_caches()
         t0 = time.perf_counter()
         summary = ingest(raw, out, **kwargs)
         runs.append(time.perf_counter() - t0)
@@ -147,9 +167,14 @@ def main() -> None:
     ap.add_argument("--minutes", type=float, default=30.0)
     ap.add_argument("--speakers", type=int, default=4)
     ap.add_argument("--repeats", type=int, default=3, help="runs per measurement; the median is reported")
-    ap.add_argument("--out", type=Path, default=HERE / "results" / "ingest.json")
+    ap.add_argument("--out", type=Path, default=None, help="[default: results/ingest.json, or ingest_cold.json]")
     ap.add_argument("--dask", action="store_true", help="also time a 2-worker local dask cluster (needs pats[dask])")
+    ap.add_argument("--cold", action="store_true", help="drop the page cache before every timed run (root)")
     args = ap.parse_args()
+    _COLD["on"] = args.cold
+    if args.out is None:
+        args.out = HERE / "results" / ("ingest_cold.json" if args.cold else "ingest.json")
+    drop_caches()  # fail early where the cache cannot be dropped
     work = Path(tempfile.mkdtemp(prefix="pats-bench-"))
     try:
         raw = args.raw
@@ -192,7 +217,12 @@ def main() -> None:
             "minutes": args.minutes,
             "speakers": args.speakers,
         }
-        results["machine"] = {"cpus": os.cpu_count(), "python": platform.python_version(), "repeats": args.repeats}
+        results["machine"] = {
+            "cpus": os.cpu_count(),
+            "python": platform.python_version(),
+            "repeats": args.repeats,
+            "page_cache": "dropped before every timed run" if args.cold else "warm",
+        }
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(results, indent=2) + "\n")
         j1, j2 = results["jobs1"], results["jobs2"]
