@@ -2,7 +2,9 @@
 
 Usage: python benchmarks/ingest_bench.py [--raw RAW] [--minutes 30] [--speakers 4] [--repeats 3] [--dask]
 
-Ceilings: (1) parsing the same OpenPose JSON alone (read + simdjson + arrays, nothing else);
+Ceilings: (1) parsing the same OpenPose JSON alone (read + simdjson + arrays, nothing else), the files read as
+ingest reads them (`openpose.read_bytes`: one os.read of the file's size) and, as the ceiling was before
+ingest did so, with Python's open().read() ("json_open", about twice the cost of the read);
 (2) computing the same log-mels alone on audio decoded beforehand. End to end: `pats ingest` with
 --jobs 1 and --jobs 2 into a fresh folder each time, files in the page cache (one warm-up pass); with
 --dask also `--executor` on a local dask cluster of 2 single-thread worker processes, against the 2-process
@@ -46,22 +48,32 @@ def _frame_files(raw: Path) -> tuple[list[str], list[tuple[str, float, float]]]:
     return frames, segments
 
 
-def _parse_only(paths: list[str]) -> int:
-    """The JSON ceiling: read each file and turn its keypoint lists into arrays, nothing more."""
+def _open_read(path: str) -> bytes:
+    with open(path, "rb") as f:
+        return f.read()
+
+
+def _parse_only(paths: list[str], read=openpose.read_bytes) -> int:
+    """The JSON ceiling: read each file (as ingest reads it) and turn its keypoint lists into arrays, nothing
+    more."""
     parser = simdjson.Parser()
     n = 0
     for p in paths:
-        with open(p, "rb") as f:
-            try:
-                doc = parser.parse(f.read())
-            except ValueError:
-                continue  # a deliberately truncated file of a --faults corpus
+        try:
+            doc = parser.parse(read(p))
+        except ValueError:
+            continue  # a deliberately truncated file of a --faults corpus
         for person in doc["people"]:
             for key in ("pose_keypoints_2d", "hand_left_keypoints_2d", "hand_right_keypoints_2d"):
                 n += np.frombuffer(person[key].as_buffer(of_type="d")).size
             del person
         del doc
     return n
+
+
+def _parse_only_open(paths: list[str]) -> int:
+    """The JSON ceiling before ingest read a file in one read of its size: Python's buffered open().read()."""
+    return _parse_only(paths, _open_read)
 
 
 def _mels_only(decoded: list[tuple[np.ndarray, int]]) -> int:
@@ -143,6 +155,8 @@ def _figures(t_e2e: float, ceilings: dict, frames: int, audio_seconds: float, su
         "audio_s_per_s_ceiling": audio_seconds / t_mel,
         "audio_ratio": t_mel / t_e2e,
         "combined_ratio": (t_json + t_mel) / t_e2e,
+        "seconds_json_open_ceiling": ceilings["json_open"],
+        "combined_ratio_open_ceiling": (ceilings["json_open"] + t_mel) / t_e2e,
         "seconds_decode": t_dec,
         "with_decode_ratio": (t_json + t_mel + t_dec) / t_e2e,
         "intervals": summary.ok + summary.partial,
@@ -199,6 +213,7 @@ def main() -> None:
                 name: statistics.median(_timed(fn, _split(items, jobs), jobs) for _ in range(args.repeats))
                 for name, fn, items in (
                     ("json", _parse_only, frames),
+                    ("json_open", _parse_only_open, frames),
                     ("mel", _mels_only, decoded),
                     ("decode", _decode_only, good),
                 )

@@ -23,8 +23,19 @@ _HAND_KEYS = (
     ("hand_left_keypoints_2d", "hand_left_keypoints"),
     ("hand_right_keypoints_2d", "hand_right_keypoints"),
 )
-_HAND_SLOTS = (sk.LEFT_HAND, sk.RIGHT_HAND)
-_BODY_INDEX = {name: np.asarray(idx) for name, idx in sk.OPENPOSE_BODY.items()}
+_HAND_BYTES = 8 * 3 * sk.OPENPOSE_HAND_SIZE  # a hand's 63 float64s
+_NO_HAND = bytes(_HAND_BYTES)  # zeros: no hand model run, or nothing detected
+
+
+def _gather(n_body: int, body: tuple[int, ...]) -> np.ndarray:
+    """Positions in a person's float64s (body, then left and right hand) of the PATS (52, 3) array, flattened."""
+    joints = (3 * np.asarray(body)[:, None] + np.arange(3)).ravel()
+    return np.concatenate([joints, 3 * n_body + np.arange(2 * 3 * sk.OPENPOSE_HAND_SIZE)])
+
+
+_GATHER = {model: _gather(n, sk.OPENPOSE_BODY[model]) for n, model in sk.OPENPOSE_BODY_SIZE.items()}
+#: A float64 below this in magnitude rounds to a finite float32 (2^128 - 2^103 is the midpoint above FLT_MAX).
+_FLOAT32_BOUND = float(2**128 - 2**103)
 _PARSER = simdjson.Parser()
 _REUSE = "Tried to re-use a parser"  # the start of simdjson's RuntimeError while a document's elements live
 
@@ -49,46 +60,53 @@ class FrameCollisionError(OpenPoseError):
         return type(self), (str(self), self.frame, self.files)
 
 
-def _numbers(person: Mapping[str, Any], keys: tuple[str, ...], path: str) -> np.ndarray | None:
+def _buffer(person: Mapping[str, Any], keys: tuple[str, ...], path: str) -> Any:
+    """The float64 bytes of the first of `keys` that the person has, or None."""
     for key in keys:
         value = person.get(key)
         if value is not None:
             try:
-                return np.frombuffer(value.as_buffer(of_type="d"), dtype=np.float64)
+                return value.as_buffer(of_type="d")
             except (TypeError, AttributeError):
                 raise OpenPoseError(f"{path}: '{key}' is not a flat list of numbers") from None
     return None
 
 
-def _person(person: simdjson.Object, path: str) -> np.ndarray:
-    out = np.zeros((sk.N_JOINTS, 3), dtype=np.float32)
-    body = _numbers(person, _BODY_KEYS, path)
+def _person(person: simdjson.Object, path: str) -> tuple[str, bytes]:
+    """A person's body model and float64 bytes: body keypoints, then both hands (zeros where absent)."""
+    body = _buffer(person, _BODY_KEYS, path)
     if body is None:
         raise OpenPoseError(f"{path}: a person has no 'pose_keypoints_2d'")
-    model = sk.OPENPOSE_BODY_SIZE.get(body.size // 3) if body.size % 3 == 0 else None
+    n = body.size // 8
+    model = sk.OPENPOSE_BODY_SIZE.get(n // 3) if n % 3 == 0 else None
     if model is None:
-        raise OpenPoseError(f"{path}: body keypoints hold {body.size} numbers; expected 75 (BODY_25) or 54 (COCO-18)")
-    out[: len(sk.BODY)] = body.reshape(-1, 3)[_BODY_INDEX[model]]
-    for keys, slots in zip(_HAND_KEYS, _HAND_SLOTS):
-        hand = _numbers(person, keys, path)
+        raise OpenPoseError(f"{path}: body keypoints hold {n} numbers; expected 75 (BODY_25) or 54 (COCO-18)")
+    parts = [body]
+    for keys in _HAND_KEYS:
+        hand = _buffer(person, keys, path)
         if hand is None or hand.size == 0:
-            continue  # no hand model run, or nothing detected
-        if hand.size != 3 * sk.OPENPOSE_HAND_SIZE:
-            raise OpenPoseError(f"{path}: '{keys[0]}' holds {hand.size} numbers; expected 63")
-        out[slots[0] : slots[-1] + 1] = hand.reshape(-1, 3)
-    return out
+            parts.append(_NO_HAND)
+        elif hand.size != _HAND_BYTES:
+            raise OpenPoseError(f"{path}: '{keys[0]}' holds {hand.size // 8} numbers; expected 63")
+        else:
+            parts.append(hand)
+    return model, b"".join(parts)
 
 
 def parse_frame(data: bytes, path: str = "<bytes>") -> np.ndarray:
     """Parse one OpenPose frame file into an array (people, 52, 3) of x, y, confidence in PATS joint order."""
-    with np.errstate(over="ignore"):  # a number beyond float32 becomes inf, and is refused below
-        persons = _parse(data, path)
+    persons = _parse(data, path)
     if not persons:
         return np.zeros((0, sk.N_JOINTS, 3), dtype=np.float32)
-    kp = persons[0][None] if len(persons) == 1 else np.stack(persons)
-    if not np.isfinite(kp).all():
+    # One gather and one cast per frame: per-person numpy calls cost more than the parse itself.
+    if len(persons) == 1:
+        model, numbers = persons[0]
+        values = np.frombuffer(numbers)[_GATHER[model]]
+    else:
+        values = np.concatenate([np.frombuffer(numbers)[_GATHER[model]] for model, numbers in persons])
+    if not np.abs(values).max() < _FLOAT32_BOUND:  # NaN fails this too
         raise OpenPoseError(f"{path}: keypoints hold NaN, infinite or out-of-range (beyond float32) values")
-    return kp
+    return values.astype(np.float32).reshape(len(persons), sk.N_JOINTS, 3)
 
 
 def _document(data: bytes) -> simdjson.SimValue:
@@ -105,7 +123,7 @@ def _document(data: bytes) -> simdjson.SimValue:
     return _PARSER.parse(data)
 
 
-def _parse(data: bytes, path: str) -> list[np.ndarray]:
+def _parse(data: bytes, path: str) -> list[tuple[str, bytes]]:
     try:
         doc = _document(data)
     except (ValueError, UnicodeDecodeError) as exc:
@@ -122,17 +140,32 @@ def _parse(data: bytes, path: str) -> list[np.ndarray]:
         if not isinstance(person, simdjson.Object):
             raise OpenPoseError(f"{path}: an entry of 'people' is not an object")
         persons.append(_person(person, path))
-    return persons  # the document's elements die with this frame, so the parser can be reused
+    return persons  # bytes only: the document's elements die here, so the parser can be reused
 
 
 def read_frame(path: str | os.PathLike) -> tuple[np.ndarray, bytes]:
     """Read and parse one frame file; returns the keypoints and the raw bytes (for checksums)."""
     try:
-        with open(path, "rb") as f:
-            data = f.read()
+        data = read_bytes(path)
     except OSError as exc:
         raise OpenPoseError(f"{path}: cannot be read ({exc.strerror})") from None
     return parse_frame(data, str(path)), data
+
+
+def read_bytes(path: str | os.PathLike) -> bytes:
+    """A file's bytes, in one read of its size: half the cost of open().read() for a small file."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        size = os.fstat(fd).st_size
+        data = os.read(fd, size + 1)  # one more byte than the size: a file that grew is still read to its end
+        if len(data) != size:  # grew or shrank while being read
+            parts = [data]
+            while block := os.read(fd, 1 << 20):
+                parts.append(block)
+            data = b"".join(parts)
+        return data
+    finally:
+        os.close(fd)
 
 
 _LAST_INT = re.compile(r"(\d+)(?!.*\d)")
@@ -222,9 +255,9 @@ def track_speaker(people: list[np.ndarray]) -> np.ndarray:
     n = len(people)
     out = np.zeros((n, sk.N_JOINTS, 3), dtype=np.float32)
     if all(len(p) <= 1 for p in people):  # the common case: nothing to choose
-        for f, p in enumerate(people):
-            if len(p):
-                out[f] = p[0]
+        seen = [f for f, p in enumerate(people) if len(p)]
+        if seen:
+            out[seen] = np.concatenate([people[f] for f in seen])
         return out
     upper = list(sk.UPPER_BODY)
     scores = [p[:, upper, 2].sum(axis=1) if len(p) else np.zeros(0) for p in people]

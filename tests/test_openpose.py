@@ -55,6 +55,34 @@ def test_several_people_and_nobody():
     assert op.parse_frame(b'{"version":1.3,"people":[]}').shape == (0, 52, 3)
 
 
+def test_values_are_the_float32_of_the_json_numbers_exactly_and_beyond_float32_is_refused():
+    body, left, right = _body(25, 3), _body(21, 4), None
+    kp = op.parse_frame(_frame([(body, left, right), (_body(18, 5), None, _body(21, 6))]))
+    assert kp[0, :10].tobytes() == body[list(sk.OPENPOSE_BODY["BODY_25"])].astype(np.float32).tobytes()
+    assert kp[0, 10:31].tobytes() == left.astype(np.float32).tobytes() and not kp[0, 31:].any()
+    assert kp[1, 31:].tobytes() == _body(21, 6).astype(np.float32).tobytes() and not kp[1, 10:31].any()
+    midpoint = 2.0**128 - 2.0**103  # halfway between FLT_MAX and 2^128: rounds to infinity
+    for value, finite in ((3.4028235e38, True), (np.nextafter(midpoint, 0), True), (midpoint, False), (1e300, False)):
+        b = _body(25)
+        b[3, 0] = value
+        data = _frame([(b, None, None)])
+        if finite:
+            assert op.parse_frame(data)[0, sk.OPENPOSE_BODY["BODY_25"].index(3), 0] == np.float32(3.4028235e38)
+        else:
+            with pytest.raises(op.OpenPoseError, match="beyond float32"):
+                op.parse_frame(data, "f.json")
+
+
+def test_read_bytes_reads_a_whole_file_of_any_size(tmp_path):
+    for size in (0, 1, 4096, 3 << 20):
+        path = tmp_path / f"f{size}"
+        data = np.random.default_rng(size).integers(0, 256, size, dtype=np.uint8).tobytes()
+        path.write_bytes(data)
+        assert op.read_bytes(path) == data
+    with pytest.raises(op.OpenPoseError, match="cannot be read"):
+        op.read_frame(tmp_path / "missing_keypoints.json")
+
+
 def test_an_element_of_an_earlier_document_still_alive_costs_no_frame():
     # simdjson refuses to reuse a parser while any element of its last document lives (held by a traceback or
     # a cycle the collector has not reached yet); a CI run once lost a good frame to that.
