@@ -3,8 +3,9 @@
 Usage: python benchmarks/ingest_bench.py [--raw RAW] [--minutes 30] [--speakers 4] [--repeats 3] [--dask]
 
 Ceilings: (1) parsing the same OpenPose JSON alone (read + simdjson + arrays, nothing else), the files read as
-ingest reads them (`openpose.read_bytes`: one os.read of the file's size) and, as the ceiling was before
-ingest did so, with Python's open().read() ("json_open", about twice the cost of the read);
+ingest reads them (`openpose.read_bytes`, one os.read of the file's size, and `openpose.read_ahead` where they
+are not cached) and, as the ceiling was before ingest did so, with Python's open().read() one file after the
+other ("json_open");
 (2) computing the same log-mels alone on audio decoded beforehand. End to end: `pats ingest` with
 --jobs 1 and --jobs 2 into a fresh folder each time, files in the page cache (one warm-up pass); with
 --dask also `--executor` on a local dask cluster of 2 single-thread worker processes, against the 2-process
@@ -17,6 +18,7 @@ Prints one line and writes benchmarks/results/ingest.json (ingest_cold.json with
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import multiprocessing as mp
 import os
@@ -53,27 +55,35 @@ def _open_read(path: str) -> bytes:
         return f.read()
 
 
-def _parse_only(paths: list[str], read=openpose.read_bytes) -> int:
-    """The JSON ceiling: read each file (as ingest reads it) and turn its keypoint lists into arrays, nothing
-    more."""
+def _parse_only(paths: list[str], read=openpose.read_bytes, ahead: bool = True) -> int:
+    """The JSON ceiling: read each file (as ingest reads it, with the kernel reading ahead where the files are
+    not cached) and turn its keypoint lists into arrays, nothing more."""
     parser = simdjson.Parser()
     n = 0
-    for p in paths:
-        try:
-            doc = parser.parse(read(p))
-        except ValueError:
-            continue  # a deliberately truncated file of a --faults corpus
-        for person in doc["people"]:
-            for key in ("pose_keypoints_2d", "hand_left_keypoints_2d", "hand_right_keypoints_2d"):
-                n += np.frombuffer(person[key].as_buffer(of_type="d")).size
-            del person
-        del doc
+    with openpose.read_ahead(paths) if ahead else contextlib.nullcontext():
+        for p in paths:
+            n += _parse_one(parser, read(p))
+    return n
+
+
+def _parse_one(parser: simdjson.Parser, data: bytes) -> int:
+    n = 0
+    try:
+        doc = parser.parse(data)
+    except ValueError:
+        return 0  # a deliberately truncated file of a --faults corpus
+    for person in doc["people"]:
+        for key in ("pose_keypoints_2d", "hand_left_keypoints_2d", "hand_right_keypoints_2d"):
+            n += np.frombuffer(person[key].as_buffer(of_type="d")).size
+        del person
+    del doc
     return n
 
 
 def _parse_only_open(paths: list[str]) -> int:
-    """The JSON ceiling before ingest read a file in one read of its size: Python's buffered open().read()."""
-    return _parse_only(paths, _open_read)
+    """The JSON ceiling as it was before ingest read a file in one read of its size and read ahead on a cold disk:
+    Python's buffered open().read(), one file after the other."""
+    return _parse_only(paths, _open_read, ahead=False)
 
 
 def _mels_only(decoded: list[tuple[np.ndarray, int]]) -> int:

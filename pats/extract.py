@@ -113,15 +113,16 @@ def _pose(task: Task, raw: Path, settings: Settings, reject: _Rejector, sources:
     frames = np.arange(lo, min(hi, int(index.numbers[-1])) + 1, dtype=np.int64)
     nobody = np.zeros((0, sk.N_JOINTS, 3), np.float32)
     people = [nobody] * len(frames)
-    for i in positions:
-        path = index.path(i)
-        try:
-            kp, blob = openpose.read_frame(path)
-            crc = zlib.crc32(blob, zlib.crc32(index.names[i].encode(), crc))
-        except openpose.OpenPoseError as exc:
-            reject("pose", os.path.relpath(path, raw), "json_invalid", str(exc).split(": ", 1)[-1], "frame dropped")
-            kp = nobody
-        people[int(index.numbers[i]) - lo] = kp
+    paths = [index.path(i) for i in positions]
+    with openpose.read_ahead(paths):
+        for i, path in zip(positions, paths):
+            try:
+                kp, blob = openpose.read_frame(path)
+                crc = zlib.crc32(blob, zlib.crc32(index.names[i].encode(), crc))
+            except openpose.OpenPoseError as exc:
+                reject("pose", os.path.relpath(path, raw), "json_invalid", str(exc).split(": ", 1)[-1], "frame dropped")
+                kp = nobody
+            people[int(index.numbers[i]) - lo] = kp
     sources.append(
         {"role": "keypoints", "path": folder, "frames": [int(numbers[0]), int(numbers[-1])], "crc32": f"{crc:08x}"}
     )

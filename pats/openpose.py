@@ -5,7 +5,9 @@ from __future__ import annotations
 import fnmatch
 import os
 import re
-from collections.abc import Mapping
+import threading
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
@@ -166,6 +168,56 @@ def read_bytes(path: str | os.PathLike) -> bytes:
         return data
     finally:
         os.close(fd)
+
+
+def _cached(path: str) -> bool:
+    """Whether a file's first page is in the page cache; True where the system cannot tell."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return True  # its reader reports the problem
+    try:
+        os.preadv(fd, [bytearray(1)], 0, os.RWF_NOWAIT)
+        return True
+    except BlockingIOError:
+        return False
+    except (OSError, AttributeError):  # no RWF_NOWAIT here (not Linux, or a file system without it)
+        return True
+    finally:
+        os.close(fd)
+
+
+def _advise(paths: Sequence[str], stop: threading.Event) -> None:
+    for path in paths:
+        if stop.is_set():
+            return
+        try:
+            fd = os.open(path, os.O_RDONLY)
+        except OSError:
+            continue
+        try:
+            os.posix_fadvise(fd, 0, 0, os.POSIX_FADV_WILLNEED)
+        finally:
+            os.close(fd)
+
+
+@contextmanager
+def read_ahead(paths: Sequence[str]) -> Iterator[None]:
+    """While the block reads `paths` in order, a thread asks the kernel to read them into the page cache ahead of
+    it, where a sample (first, middle, last) is not cached: on a cold disk the reads overlap the parsing; on a
+    warm one, or where the system cannot tell or advise, nothing starts."""
+    sample = sorted({0, len(paths) // 2, len(paths) - 1}) if paths else []
+    if not hasattr(os, "posix_fadvise") or all(_cached(paths[i]) for i in sample):
+        yield
+        return
+    stop = threading.Event()
+    thread = threading.Thread(target=_advise, args=(paths, stop), name="pats-read-ahead", daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join()
 
 
 _LAST_INT = re.compile(r"(\d+)(?!.*\d)")

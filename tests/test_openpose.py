@@ -1,4 +1,7 @@
 import json
+import os
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -223,3 +226,41 @@ def test_colliding_frame_numbers_reject_the_video_in_ingest(tmp_path):
     assert set(rej["code"]) == {"frame_number_collision"} and set(rej["action"]) == {"interval rejected"}
     assert set(rej["file"]) == {"keypoints/runs"} and set(rej["modality"]) == {"pose"}
     assert all("000000000000_keypoints_1.json" in r and "000000000001_keypoints_1.json" in r for r in rej["reason"])
+
+
+def _evict(paths):
+    for p in paths:
+        fd = os.open(p, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+            os.posix_fadvise(fd, 0, 0, os.POSIX_FADV_DONTNEED)
+        finally:
+            os.close(fd)
+
+
+@pytest.mark.skipif(not hasattr(os, "posix_fadvise"), reason="no posix_fadvise on this system")
+def test_read_ahead_reads_uncached_files_into_the_cache_and_leaves_cached_ones_alone(tmp_path):
+    body = _frame([(_body(25), _body(21, 1), _body(21, 2))])
+    paths = [str(tmp_path / f"v_{i:012d}_keypoints.json") for i in range(2000)]
+    for p in paths:
+        with open(p, "wb") as f:
+            f.write(body)
+    _evict(paths)
+    if op._cached(paths[0]):
+        pytest.skip("this file system cannot tell which pages are cached (no RWF_NOWAIT)")
+    with op.read_ahead(paths):
+        assert "pats-read-ahead" in {t.name for t in threading.enumerate()}
+        deadline = time.monotonic() + 10
+        while not op._cached(paths[-1]) and time.monotonic() < deadline:
+            time.sleep(0.01)  # the block has read nothing: the thread has the kernel read the files ahead of it
+        assert op._cached(paths[-1])
+        assert all(op.read_frame(p)[0].shape == (1, 52, 3) for p in paths)
+    with op.read_ahead(paths):  # all cached now: nothing starts
+        assert "pats-read-ahead" not in {t.name for t in threading.enumerate()}
+        assert all(op.read_frame(p)[0].shape == (1, 52, 3) for p in paths[:10])
+    with op.read_ahead([]):
+        pass
+    _evict(paths)
+    with pytest.raises(RuntimeError, match="stop"), op.read_ahead(paths):
+        raise RuntimeError("stop")  # the block fails: the thread is stopped and joined
+    assert "pats-read-ahead" not in {t.name for t in threading.enumerate()}
