@@ -561,6 +561,8 @@ class _TrainBar:
             click.echo(f"  {event['run']}: step {event['step']}, dev {metric} {event['dev']:.4f}", err=True)
         elif kind == "skipped":
             click.echo(f"warning: {event['message']}", err=True)
+        elif kind == "reused":
+            click.echo(event["message"], err=True)
         elif kind == "grid":
             self._grid(event)
 
@@ -672,6 +674,11 @@ class _TrainBar:
     show_default=True,
     help="Re-pairings of audio and test intervals in the permutation test of audio use (smallest p: 1 / (N + 1)).",
 )
+@click.option(
+    "--rescore",
+    is_flag=True,
+    help="Score a finished run again [a run whose results.json has these settings on this corpus is kept].",
+)
 def bench(
     model_name: str,
     suite: str | None,
@@ -690,6 +697,7 @@ def bench(
     out: str,
     truth: str | None,
     permutations: int,
+    rescore: bool,
 ) -> None:
     """Train, select on dev, and score a model with PCK, mode F1 (weighted and per-speaker macro),
     diversity, FID, beat consistency and (for multi-speaker models) style transfer, beside controls scored
@@ -745,6 +753,7 @@ def bench(
         truth=truth,
         permutations=permutations,
         protocol=protocol,
+        rescore=rescore,
     )
     report = None
     try:

@@ -6,6 +6,7 @@ import csv
 import hashlib
 import json
 import re
+import shutil
 
 import numpy as np
 import pytest
@@ -146,6 +147,28 @@ def test_same_seed_same_results(ref20, bench_corpus, truth, tmp_path):
     again = run_bench(bench_corpus, model="mixstage", seeds=(0,), steps=20, out=tmp_path, truth=truth, **TINY)
     assert _metrics(again) == _metrics(res)
     same_weights(tmp_path, ref_out)  # bit-identical weights: same machine, same thread count
+
+
+def test_a_finished_run_is_kept_not_scored_again_unless_asked(ref20, bench_corpus, truth, tmp_path):
+    ref_out, res = ref20
+    out = tmp_path / "copy"
+    shutil.copytree(ref_out, out)
+    doctored = json.loads((out / "results.json").read_text())
+    doctored["provenance"]["marker"] = "kept"  # a results.json that scoring again would not write
+    (out / "results.json").write_text(json.dumps(doctored))
+    events: list = []
+    kept = run_bench(
+        bench_corpus, model="mixstage", seeds=(0,), steps=20, out=out, truth=truth, progress=events.append, **TINY
+    )
+    assert kept["provenance"]["marker"] == "kept"
+    assert [e["event"] for e in events] == ["reused"] and str(out) in events[0]["message"]
+    again = run_bench(bench_corpus, model="mixstage", seeds=(0,), steps=20, out=out, truth=truth, rescore=True, **TINY)
+    assert "marker" not in again["provenance"] and _metrics(again) == _metrics(res)
+    doctored = json.loads((out / "results.json").read_text())
+    doctored["provenance"]["marker"] = "kept"
+    (out / "results.json").write_text(json.dumps(doctored))
+    other = run_bench(bench_corpus, model="mixstage", seeds=(0,), steps=20, out=out, **TINY)  # no truth: scored
+    assert "marker" not in other["provenance"] and "oracle" not in other["runs"]
 
 
 def test_resume_equals_uninterrupted(ref20, bench_corpus, truth, tmp_path):

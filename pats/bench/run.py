@@ -115,6 +115,7 @@ def run_bench(
     truth: str | os.PathLike | None = None,
     permutations: int = PERMUTATIONS,
     protocol: str = "paper",
+    rescore: bool = False,
 ) -> dict:
     """Train ``model`` for ``steps`` iterations per seed (one model per speaker for s2g/cmixgan), select on
     dev, evaluate on test beside the controls (:data:`CONTROLS`), and write results.json / results.csv /
@@ -128,8 +129,10 @@ def run_bench(
     intervals generated and scored as one call each with the ``compat="mixstage"`` metrics, transfer to the
     next speaker, selection on the official dev ``spatialNorm`` (docs/bench.md, "Protocols"). ``select``:
     one of :data:`SELECT_KEYS`, default the protocol's (``l1``; ``spatialNorm``, the only one the official
-    protocol takes). Returns the results dict; under torchrun (:mod:`pats.distributed`) rank 0 evaluates and
-    writes, the other ranks only train and return ``{}``."""
+    protocol takes). A run folder whose results.json was made with the same settings on the same corpus
+    (manifest, split and truth file unchanged) is not scored again: its results are returned as they are (a
+    ``reused`` progress event), unless ``rescore``. Returns the results dict; under torchrun
+    (:mod:`pats.distributed`) rank 0 evaluates and writes, the other ranks only train and return ``{}``."""
     from .. import shards
     from ..corpus import Corpus, split_digest
     from ..models import build
@@ -190,6 +193,10 @@ def run_bench(
         "dev_hop": PROTOCOL_SETTINGS[protocol]["dev_hop"],
         "transfer_pairs": "(s + 1) mod N" if protocol == "official" else "all ordered pairs",
     }
+    if not rescore and (kept := finished_results(out, config, corpus)) is not None:
+        if progress:
+            progress({"event": "reused", "message": f"{out}: finished with these settings; its results are kept"})
+        return kept if main else {}
     timings: dict[str, float] = {}
     t = time.perf_counter()
     data = _Data(corpus, speakers, batch_size, protocol, progress)  # an unknown speaker fails here
@@ -379,6 +386,31 @@ def _check_model(model: str) -> None:
     if model not in names:
         what = "the name of a control" if model in CONTROLS else "not a benchmarked model"
         raise ValueError(f"model {model!r}: {what}; give one of {', '.join(names)}")
+
+
+def finished_results(out: str | os.PathLike, config: dict, corpus: Corpus) -> dict | None:
+    """The results.json in ``out`` where it was made with exactly ``config`` on ``corpus`` as it is now (its
+    manifest and split, and the truth file's bytes), else None."""
+    from .. import shards
+    from ..corpus import split_digest
+
+    path = Path(out) / "results.json"
+    try:
+        results = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(results, dict) or results.get("schema") != SCHEMA:
+        return None
+    if results.get("config") != json.loads(json.dumps(config)):
+        return None
+    prov = results.get("provenance") or {}
+    if prov.get("manifest_sha256") != sha256_file(corpus.path / shards.MANIFEST):
+        return None
+    split = (corpus.info.get("split") or {}).get("digest") or split_digest(corpus.manifest)
+    truth = config["truth"]
+    if prov.get("split_digest") != split:
+        return None
+    return results if (prov.get("truth") or {}).get("sha256") == (sha256_file(truth) if truth else None) else None
 
 
 def _check_seeds(seeds: Iterable[int]) -> list[int]:
