@@ -8,6 +8,7 @@ import json
 import os
 import time
 from collections.abc import Callable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -318,32 +319,46 @@ def ingest(
             progress(done, total)
         results = pmap(_work, [t for _, group in pending for t in group])
         writer = None
-        try:
-            for name, group in pending:
-                writer = shards.ShardWriter(
-                    shard_dir / name, {"plan_digest": digests[name], "params": params, "pats_version": __version__}
-                )
-                stored = []
-                for _ in group:
-                    result = next(results)
-                    stops = [r for r in result.rejects if r.action != "warning"]  # a warning lost nothing
-                    if strict and stops:
-                        raise IngestError(stops[0].message())
-                    stored.append(writer.add(result.record, result.arrays))
-                    done += 1
-                    if progress:
-                        progress(done, total)
-                writer.close()
-                writer = None
+        writing: tuple[str, list[dict], Future] | None = None  # the shard whose bytes go to disk meanwhile
+
+        def written() -> None:
+            if writing is not None:
+                name, stored, future = writing
+                future.result()  # its OSError, if any
                 records[name] = stored
                 summary.shards_written += 1
-        except OSError as exc:
-            raise IngestError(
-                f"{out}: writing a shard failed ({exc}); finished shards are kept, re-run to resume"
-            ) from None
-        finally:
-            if writer is not None:
-                writer.abort()
+
+        # A thread writes and fsyncs each finished shard while this process receives the next intervals: the
+        # workers block on their pipes whenever it does not.
+        with ThreadPoolExecutor(1, thread_name_prefix="pats-shard-write") as disk:
+            try:
+                for name, group in pending:
+                    writer = shards.ShardWriter(
+                        shard_dir / name, {"plan_digest": digests[name], "params": params, "pats_version": __version__}
+                    )
+                    stored = []
+                    for _ in group:
+                        result = next(results)
+                        stops = [r for r in result.rejects if r.action != "warning"]  # a warning lost nothing
+                        if strict and stops:
+                            raise IngestError(stops[0].message())
+                        stored.append(writer.add(result.record, result.arrays))
+                        done += 1
+                        if progress:
+                            progress(done, total)
+                    image, commit = writer.finish(), writer.commit
+                    writer = None
+                    written()  # one shard in memory at a time beside the one being built
+                    writing = (name, stored, disk.submit(commit, image))
+                written()
+                writing = None
+            except OSError as exc:
+                raise IngestError(
+                    f"{out}: writing a shard failed ({exc}); finished shards are kept, re-run to resume"
+                ) from None
+            finally:
+                if writer is not None:
+                    writer.abort()
 
     rows: list[dict[str, Any]] = [dict(r, shard=name) for name, recs in records.items() for r in recs]
     for r in row_rejects:

@@ -204,11 +204,20 @@ class ShardWriter:
 
     def close(self) -> None:
         """Write the index, flush to disk and move the file to its final name."""
+        self.commit(self.finish())
+
+    def finish(self) -> bytes:
+        """Write the index and return the finished file's bytes, for `commit` (which needs no HDF5, so it can
+        run in a thread while the caller goes on)."""
         self._flush()
         self._h5.create_dataset(_INDEX, data=json.dumps(self._records, sort_keys=True), dtype=_STR, track_times=False)
         self._h5.flush()
         image = self._h5.id.get_file_image()
         self._h5.close()
+        return image
+
+    def commit(self, image: bytes) -> None:
+        """Write `image` (from `finish`) to disk, flush it and move the file to its final name."""
         try:
             with open(self.tmp, "wb") as f:
                 f.write(image)
