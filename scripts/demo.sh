@@ -3,7 +3,7 @@
 # into shards, take the predefined split, train and score Mix-StAGE (cpu preset, a short schedule) beside
 # its controls (the mean poses, a random training window, the model on shuffled audio, and the
 # audio-determined oracle from the corpus' truth), and render videos and plots of the run. 400 steps is a
-# smoke-sized schedule: see benchmarks/RESULTS.md for what 3000 steps give.
+# smoke-sized schedule: see benchmarks/RESULTS.md for the grids at 800 steps and 3 seeds.
 # Usage: scripts/demo.sh [OUT_DIR]   (default demo/)
 set -euo pipefail
 cd "$(dirname "$0")/.."
