@@ -134,7 +134,7 @@ def run_bench(
     ``reused`` progress event), unless ``rescore``. Returns the results dict; under torchrun
     (:mod:`pats.distributed`) rank 0 evaluates and writes, the other ranks only train and return ``{}``."""
     from .. import shards
-    from ..corpus import Corpus, split_digest
+    from ..corpus import Corpus
     from ..models import build
 
     t_start = time.perf_counter()
@@ -327,12 +327,12 @@ def run_bench(
     summary = {name: _summarise(r) for name, r in runs.items()}
     timings["total_seconds"] = time.perf_counter() - t_start
     manifest = corpus.path / shards.MANIFEST
-    info_split = (corpus.info.get("split") or {}).get("digest")
+    split, split_source = _split_digest(corpus)
     provenance = {
         "corpus": str(corpus.path),
         "manifest_sha256": sha256_file(manifest),
-        "split_digest": info_split or split_digest(corpus.manifest),
-        "split_digest_source": "corpus.info" if info_split else "computed (pats.corpus.split_digest)",
+        "split_digest": split,
+        "split_digest_source": split_source,
         "pats_version": __version__,
         "torch_version": torch.__version__,
         "seeds": config["seeds"],
@@ -388,11 +388,22 @@ def _check_model(model: str) -> None:
         raise ValueError(f"model {model!r}: {what}; give one of {', '.join(names)}")
 
 
+def _split_digest(corpus: Corpus) -> tuple[str, str]:
+    """The corpus' split digest and where it came from: corpus.json's, else computed from the manifest."""
+    from ..corpus import split_digest
+
+    recorded = (corpus.info.get("split") or {}).get("digest")
+    return (
+        (recorded, "corpus.info")
+        if recorded
+        else (split_digest(corpus.manifest), "computed (pats.corpus.split_digest)")
+    )
+
+
 def finished_results(out: str | os.PathLike, config: dict, corpus: Corpus) -> dict | None:
     """The results.json in ``out`` where it was made with exactly ``config`` on ``corpus`` as it is now (its
     manifest and split, and the truth file's bytes), else None."""
     from .. import shards
-    from ..corpus import split_digest
 
     path = Path(out) / "results.json"
     try:
@@ -404,13 +415,13 @@ def finished_results(out: str | os.PathLike, config: dict, corpus: Corpus) -> di
     if results.get("config") != json.loads(json.dumps(config)):
         return None
     prov = results.get("provenance") or {}
-    if prov.get("manifest_sha256") != sha256_file(corpus.path / shards.MANIFEST):
-        return None
-    split = (corpus.info.get("split") or {}).get("digest") or split_digest(corpus.manifest)
     truth = config["truth"]
-    if prov.get("split_digest") != split:
-        return None
-    return results if (prov.get("truth") or {}).get("sha256") == (sha256_file(truth) if truth else None) else None
+    same = (
+        prov.get("manifest_sha256") == sha256_file(corpus.path / shards.MANIFEST)
+        and prov.get("split_digest") == _split_digest(corpus)[0]
+        and (prov.get("truth") or {}).get("sha256") == (sha256_file(truth) if truth else None)
+    )
+    return results if same else None
 
 
 def _check_seeds(seeds: Iterable[int]) -> list[int]:
