@@ -106,7 +106,6 @@ def _pose(task: Task, raw: Path, settings: Settings, reject: _Rejector, sources:
             "interval rejected",
         )
         return None
-    crc = 0  # CRC-32 over every frame file's name and bytes: cheap next to parsing, enough to see a change
     # The time axis holds every source frame number of the range, not only those with a file: a frame number
     # without one is a frame with nobody (DATASET.md 1.3), filled and resampled like a `"people": []` frame.
     # The range stops at the video's last frame file, past which there are no frames (the video has ended).
@@ -115,14 +114,17 @@ def _pose(task: Task, raw: Path, settings: Settings, reject: _Rejector, sources:
     people = [nobody] * len(frames)
     paths = [index.path(i) for i in positions]
     with openpose.read_ahead(paths):
-        for i, path in zip(positions, paths):
-            try:
-                kp, blob = openpose.read_frame(path)
-                crc = zlib.crc32(blob, zlib.crc32(index.names[i].encode(), crc))
-            except openpose.OpenPoseError as exc:
-                reject("pose", os.path.relpath(path, raw), "json_invalid", str(exc).split(": ", 1)[-1], "frame dropped")
-                kp = nobody
-            people[int(index.numbers[i]) - lo] = kp
+        parsed, blobs = openpose.read_frames(paths)
+    # CRC-32 over every read frame file's name and bytes: cheap next to parsing, enough to see a change
+    checked: list[bytes] = []
+    for i, path, kp, blob in zip(positions, paths, parsed, blobs):
+        if isinstance(kp, openpose.OpenPoseError):
+            reject("pose", os.path.relpath(path, raw), "json_invalid", str(kp).split(": ", 1)[-1], "frame dropped")
+            kp = nobody
+        else:
+            checked += (index.names[i].encode(), blob)
+        people[int(index.numbers[i]) - lo] = kp
+    crc = zlib.crc32(b"".join(checked))
     sources.append(
         {"role": "keypoints", "path": folder, "frames": [int(numbers[0]), int(numbers[-1])], "crc32": f"{crc:08x}"}
     )

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import simdjson
 
+from . import openpose_scan
 from . import skeleton as sk
 
 DEFAULT_PATTERN = "*_keypoints.json"
@@ -143,6 +144,57 @@ def _parse(data: bytes, path: str) -> list[tuple[str, bytes]]:
             raise OpenPoseError(f"{path}: an entry of 'people' is not an object")
         persons.append(_person(person, path))
     return persons  # bytes only: the document's elements die here, so the parser can be reused
+
+
+def _row_gather(body: tuple[int, ...]) -> np.ndarray:
+    """Positions in an openpose_scan row of the PATS (52, 3) array, flattened."""
+    joints = (3 * np.asarray(body)[:, None] + np.arange(3)).ravel()
+    return np.concatenate([joints, openpose_scan.LEFT + np.arange(2 * openpose_scan.HAND)])
+
+
+_ROW_GATHER = {3 * n: _row_gather(sk.OPENPOSE_BODY[model]) for n, model in sk.OPENPOSE_BODY_SIZE.items()}
+
+
+def parse_frames(blobs: Sequence[bytes], paths: Sequence[str]) -> list[np.ndarray | OpenPoseError]:
+    """parse_frame over many files' bytes at once: per file its keypoints, or the error parse_frame raises.
+
+    The files OpenPose writes are read in one compiled pass (openpose_scan) and one gather, range check and
+    cast for all of them; any other file goes through parse_frame itself. The arrays are the same either way.
+    """
+    found = openpose_scan.scan(list(blobs))
+    values = np.empty((len(found.body), 3 * sk.N_JOINTS))
+    for size, gather in _ROW_GATHER.items():
+        of_size = found.body == size
+        values[of_size] = found.rows[of_size][:, gather]
+    ok = found.ok.copy()
+    ok[found.frame[~(np.abs(values).max(axis=1, initial=0.0) < _FLOAT32_BOUND)]] = False  # parse_frame says why
+    people = values.astype(np.float32).reshape(-1, sk.N_JOINTS, 3)
+    ends = np.cumsum(np.bincount(found.frame, minlength=len(blobs)))
+    out: list[np.ndarray | OpenPoseError] = []
+    for f, (data, path) in enumerate(zip(blobs, paths)):
+        if ok[f]:
+            out.append(people[ends[f - 1] if f else 0 : ends[f]])
+            continue
+        try:
+            out.append(parse_frame(data, path))
+        except OpenPoseError as exc:
+            out.append(exc)
+    return out
+
+
+def read_frames(paths: Sequence[str]) -> tuple[list[np.ndarray | OpenPoseError], list[bytes]]:
+    """read_frame over many files: per file its keypoints or the error read_frame raises, and its bytes."""
+    blobs, unread = [], {}
+    for f, path in enumerate(paths):
+        try:
+            blobs.append(read_bytes(path))
+        except OSError as exc:
+            unread[f] = OpenPoseError(f"{path}: cannot be read ({exc.strerror})")
+            blobs.append(b"")
+    parsed = parse_frames(blobs, paths)
+    for f, error in unread.items():
+        parsed[f] = error
+    return parsed, blobs
 
 
 def read_frame(path: str | os.PathLike) -> tuple[np.ndarray, bytes]:

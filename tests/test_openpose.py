@@ -139,6 +139,81 @@ def test_real_file_with_hands_and_empty_frames(shared_data):
     assert hands.max() > 0  # frames 64-90 have confident hands
 
 
+def _same(got, want) -> bool:
+    if isinstance(want, op.OpenPoseError):
+        return isinstance(got, op.OpenPoseError) and str(got) == str(want)
+    return isinstance(got, np.ndarray) and got.shape == want.shape and got.tobytes() == want.tobytes()
+
+
+def _alone(data: bytes, name: str):
+    try:
+        return op.parse_frame(data, name)
+    except op.OpenPoseError as exc:
+        return exc
+
+
+def test_real_files_take_the_fast_path_and_read_as_parse_frame_reads_them(shared_data):
+    paths = sorted(str(p) for p in (shared_data / "openpose").glob("*/*_keypoints.json"))
+    parsed, blobs = op.read_frames(paths)
+    assert len(paths) == 415 and op.openpose_scan.scan(blobs).ok.all()  # OpenPose's own layout: none declined
+    assert all(_same(got, _alone(data, p)) for got, data, p in zip(parsed, blobs, paths))
+    assert sum(len(kp) for kp in parsed) == 413  # psl_webcam_session frames 61 and 235 have nobody
+
+
+def test_fast_path_numbers_are_simdjsons_to_the_bit():
+    # float32 ties (16777217, 16777219), the edges of the exact range (2^53 - 1, 10^+-22), OpenPose's own forms
+    texts = ["0", "-0", "-0.0", "0.000", "1e0", "1E+2", "5e-3", "16777217", "16777219", "-9007199254740991", "0.1",
+             "1e22", "1e-22", "123456789012345", "0.00000000000000001", "65504.0", "8.5e-21", "806.298",
+             "0.806176", "1028.79", "12.5e1", "-7.25E-1"]  # fmt: skip
+    numbers = [texts[k % len(texts)] for k in range(75)]
+    neck = 3 * sk.OPENPOSE_BODY["BODY_25"][sk.NECK]
+    numbers[neck : neck + 3] = ["-0", "-0.0", "0.25"]
+    data = b'{"version":1.3,"people":[{"pose_keypoints_2d":[' + ",".join(numbers).encode() + b"]}]}"
+    assert op.openpose_scan.scan([data]).ok.all()
+    got = op.parse_frames([data], ["f"])[0]
+    assert _same(got, op.parse_frame(data, "f"))
+    assert not np.signbit(got[0, sk.NECK, 0]) and np.signbit(got[0, sk.NECK, 1])  # the integer 0, the float -0.0
+
+
+def test_fast_path_declines_what_it_cannot_read_exactly_and_parse_frame_decides():
+    body = ",".join(["1.5"] * 75)
+    cases = {
+        b"12345678901234567890": "too many digits to be exact",
+        b"1e23": "a power of ten beyond 10^22",
+        b"01": "a leading zero",
+        b"1.": "no digit after the point",
+        b"NaN": "not JSON",
+    }
+    for number, why in cases.items():
+        data = b'{"people":[{"pose_keypoints_2d":[' + number + b"," + body[4:].encode() + b"]}]}"
+        assert not op.openpose_scan.scan([data]).ok[0], why
+        assert _same(op.parse_frames([data], ["f"])[0], _alone(data, "f")), why
+
+
+def test_a_file_of_many_people_grows_the_rows(tmp_path):
+    people = [{"pose_keypoints_2d": _body(25, k).ravel().round(3).tolist()} for k in range(40)]
+    data = json.dumps({"version": 1.3, "people": people}).encode()
+    found = op.openpose_scan.scan([data])
+    assert found.ok.all() and len(found.rows) == 40
+    kp = op.parse_frames([data], ["f"])[0]
+    assert kp.shape == (40, 52, 3) and _same(kp, op.parse_frame(data, "f"))
+
+
+def test_read_frames_reports_each_file_as_read_frame_does(tmp_path):
+    good = tmp_path / "a_000000000000_keypoints.json"
+    good.write_bytes(_frame([(_body(25), _body(21, 1), None)]))
+    bad = tmp_path / "a_000000000001_keypoints.json"
+    bad.write_bytes(b'{"people":[{"pose_keypoints_2d":[1,2,3]}]}')
+    paths = [str(good), str(bad), str(tmp_path / "missing_keypoints.json"), str(tmp_path)]
+    parsed, blobs = op.read_frames(paths)
+    assert _same(parsed[0], op.read_frame(good)[0]) and blobs[0] == good.read_bytes()
+    assert "expected 75" in str(parsed[1]) and str(bad) in str(parsed[1])
+    for got, path in zip(parsed[2:], paths[2:]):
+        with pytest.raises(op.OpenPoseError) as err:
+            op.read_frame(path)
+        assert isinstance(got, op.OpenPoseError) and str(got) == str(err.value)
+
+
 def test_index_frames_takes_numbers_from_names_with_gaps(tmp_path):
     for n in (0, 1, 5, 12):
         (tmp_path / f"clip_{n:012d}_keypoints.json").write_bytes(b'{"people":[]}')

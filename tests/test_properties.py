@@ -23,6 +23,7 @@ from hypothesis import strategies as st
 
 import rawcorpus as rc
 from pats import openpose as op
+from pats import pose
 from pats import skeleton as sk
 from pats.raw import COLUMNS, RawCorpus, RawCorpusError
 from pats.rejects import CODES
@@ -55,6 +56,14 @@ def no_hang(seconds: int = HANG_SECONDS):
     finally:
         signal.alarm(0)
         signal.signal(signal.SIGALRM, old)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _compiled():
+    """The compiled readers built (or loaded from numba's cache) before any deadline runs: a fresh clone
+    compiles them in its first call, which takes seconds."""
+    op.parse_frames([b'{"people":[]}'], ["warm-up"])
+    pose.fill_missing(np.arange(2.0), np.ones((2, sk.N_JOINTS, 3), np.float32))
 
 
 @pytest.fixture(scope="module")
@@ -131,6 +140,93 @@ def mutated_frames(draw) -> bytes:
         else:
             p[key] = draw(odd_values)
     return dumps(doc)
+
+
+# Numbers as OpenPose and other writers print them, and near misses of the JSON grammar.
+number_texts = st.one_of(
+    st.builds(lambda x, k: f"{x:.{k}g}", st.floats(-1e6, 1e6), st.integers(1, 17)),
+    st.builds(lambda x, k: f"{x:.{k}f}", st.floats(0, 2000), st.integers(0, 20)),
+    st.builds(
+        lambda m, e, form: form.format(m, e),
+        st.integers(-(10**19), 10**19),
+        st.integers(-350, 350),
+        st.sampled_from(["{}e{}", "{}E{}", "{}e+{}", "{}.5e{}"]),
+    ),
+    st.integers(-(2**64), 2**64).map(str),
+    st.sampled_from(
+        [
+            "0",
+            "-0",
+            "-0.0",
+            "0.000",
+            "1e0",
+            "01",
+            "1.",
+            ".5",
+            "+1",
+            "1e",
+            "--1",
+            "-",
+            "1e99999",
+            "1.5.2",
+            "NaN",
+            "Infinity",
+            "1_0",
+            "0x10",
+            "1e-400",
+            "2e-308",
+            "340282356779733661637539395458142568448",
+            "3.4028235677973366e38",
+            "3.4028234663852886e38",
+            "1.4e-45",
+            "16777217",
+            "9007199254740993",
+        ]
+    ),
+)
+number_styles = st.sampled_from(
+    [lambda x: f"{x:g}", lambda x: f"{x:.3f}", lambda x: f"{x:.12g}", lambda x: repr(x), lambda x: f"{x:.2e}"]
+)
+separators = st.sampled_from([",", ", ", ",\n  ", " ,", ",\t"])
+
+
+@st.composite
+def written_frames(draw) -> bytes:
+    """An OpenPose frame written out by hand: numbers in many forms, spacing, key order and names varied,
+    sometimes a grammar error; most are files the fast path reads, the rest it must decline."""
+
+    def rarely(usual, *odd):
+        """usual, nine times in ten; else one of odd."""
+        return usual if draw(st.integers(0, 9)) else draw(st.sampled_from(odd))
+
+    def numbers(n: int) -> str:
+        style = draw(number_styles)
+        texts = [style(x) for x in draw(st.lists(st.floats(-2000, 2000), min_size=n, max_size=n))]
+        if n and draw(st.integers(0, 4)) == 0:  # an edge case or a near miss among them
+            texts[draw(st.integers(0, n - 1))] = draw(number_texts)
+        return "[" + draw(separators).join(texts) + "]"
+
+    people = []
+    for _ in range(draw(st.integers(0, 3))):
+        fields = {
+            rarely("pose_keypoints_2d", "pose_keypoints"): numbers(draw(st.sampled_from([75, 54])) + rarely(0, -3, 1)),
+            "hand_left_keypoints_2d": numbers(draw(st.sampled_from([63, 0])) + rarely(0, 1, 2)),
+            rarely("hand_right_keypoints_2d", "hand_right_keypoints"): numbers(draw(st.sampled_from([63, 0]))),
+            "face_keypoints_2d": numbers(draw(st.sampled_from([0, 210]))),
+            "person_id": rarely("[-1]", "[3]", "-1", "null", "[[1]]"),
+        }
+        keys = draw(st.permutations(sorted(fields)))[: rarely(5, 1, 2, 3, 4)]
+        if draw(st.integers(0, 9)) == 0:
+            keys.append(draw(st.sampled_from(keys)))  # a key twice
+        colon = draw(st.sampled_from([":", ": ", " : "]))
+        people.append("{" + draw(separators).join(f'"{k}"{colon}{fields[k]}' for k in keys) + "}")
+    top = {"people": "[" + draw(separators).join(people) + "]", "version": draw(st.sampled_from(["1.3", '"1.3"', "1"]))}
+    if draw(st.integers(0, 9)) == 0:
+        top[draw(st.sampled_from(["part_candidates", "people", "Version", "p\u00e9ople"]))] = "[]"
+    text = "{" + ",".join(f'"{k}":{v}' for k, v in top.items()) + "}" + rarely("", "\n", " ", "x")
+    if draw(st.integers(0, 9)) == 0:
+        text = text[: draw(st.integers(0, len(text)))]
+    return (rarely("", " \n", "\ufeff") + text).encode()
 
 
 def _q(text: str) -> str:
@@ -232,16 +328,21 @@ def csv_texts(draw, columns: list[str]) -> str:
 
 
 def check_frame(data: bytes) -> None:
-    """parse_frame returns (people, 52, 3) finite float32 or raises OpenPoseError naming the file."""
+    """parse_frame returns (people, 52, 3) finite float32 or raises OpenPoseError naming the file, and
+    parse_frames (the compiled fast path ingest uses) gives the same array, or the same error."""
     name = "vid/vid_000000000007_keypoints.json"
+    with no_hang():
+        batch = op.parse_frames([data], [name])[0]
     try:
         with no_hang():
             kp = op.parse_frame(data, name)
     except op.OpenPoseError as exc:
         assert str(exc).startswith(name + ": ") and len(str(exc)) > len(name) + 2
+        assert isinstance(batch, op.OpenPoseError) and str(batch) == str(exc)
         return
     assert kp.dtype == np.float32 and kp.ndim == 3 and kp.shape[1:] == (sk.N_JOINTS, 3)
     assert np.isfinite(kp).all()
+    assert isinstance(batch, np.ndarray) and batch.shape == kp.shape and batch.tobytes() == kp.tobytes()
 
 
 def check_transcript(path: Path, data: bytes) -> None:
@@ -289,6 +390,26 @@ def check_table(root: Path, table: bytes, videos: bytes | None = None) -> None:
 @example(b'{"people":' + b"[" * 5000 + b"]" * 5000 + b"}")  # and RuntimeError (DEPTH_ERROR)
 def test_openpose_any_bytes_json_or_mutated_frame(data):
     check_frame(data)
+
+
+@PROPS
+@given(written_frames())
+def test_openpose_written_frames_read_the_same_by_the_fast_path(data):
+    check_frame(data)
+
+
+@PROPS
+@given(st.lists(st.one_of(written_frames(), mutated_frames(), st.binary(max_size=40)), min_size=2, max_size=6))
+def test_openpose_a_batch_of_frames_reads_each_as_alone(blobs):
+    names = [f"v/v_{k:012d}_keypoints.json" for k in range(len(blobs))]
+    with no_hang():
+        batch = op.parse_frames(blobs, names)
+    for got, data, name in zip(batch, blobs, names):
+        alone = op.parse_frames([data], [name])[0]
+        if isinstance(alone, op.OpenPoseError):
+            assert isinstance(got, op.OpenPoseError) and str(got) == str(alone)
+        else:
+            assert isinstance(got, np.ndarray) and got.tobytes() == alone.tobytes() and got.shape == alone.shape
 
 
 def test_openpose_numbers_beyond_float32_are_refused_without_a_warning():
