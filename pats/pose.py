@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from . import skeleton as sk
@@ -25,11 +26,58 @@ def _forearm(j: int) -> tuple[int, int] | None:
     return None
 
 
-def _forearm_frame(out: np.ndarray, elbow: int, wrist: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per frame: the wrist, and the forearm's direction and normal, each as long as the forearm."""
-    d = out[:, wrist, :2] - out[:, elbow, :2]
-    d[np.hypot(d[:, 0], d[:, 1]) == 0] = [0.0, 1.0]  # a degenerate forearm: image axes
-    return out[:, wrist, :2], d, np.stack([-d[:, 1], d[:, 0]], axis=1)
+@numba.njit(cache=True, nogil=True)
+def _fill_gaps(times: np.ndarray, values: np.ndarray, seen: np.ndarray) -> None:
+    """In place: the entries of values (F,) not seen, linearly interpolated in time between the seen ones,
+    the nearest seen value before the first and after the last. The arithmetic is np.interp's, term by term
+    (its slope, then slope x (t - t0) + v0), so each value is the one np.interp gives."""
+    last = -1
+    for f in range(values.shape[0]):
+        if not seen[f]:
+            continue
+        if last < 0:
+            values[:f] = values[f]
+        elif f > last + 1:
+            slope = (values[f] - values[last]) / (times[f] - times[last])
+            for g in range(last + 1, f):
+                values[g] = slope * (times[g] - times[last]) + values[last]
+        last = f
+    if last >= 0:
+        values[last + 1 :] = values[last]
+
+
+@numba.njit(cache=True, nogil=True)
+def _fill_hand(
+    times: np.ndarray, out: np.ndarray, seen: np.ndarray, joints: np.ndarray, elbow: int, wrist: int
+) -> None:
+    """In place: a hand's points filled in the frame of its forearm (wrist origin; axes along and across
+    elbow→wrist, in forearm lengths; image axes where the forearm has no length)."""
+    n = out.shape[0]
+    ox, oy, dx, dy = out[:, wrist, 0], out[:, wrist, 1], np.empty(n), np.empty(n)
+    for f in range(n):
+        dx[f] = out[f, wrist, 0] - out[f, elbow, 0]
+        dy[f] = out[f, wrist, 1] - out[f, elbow, 1]
+        if dx[f] == 0.0 and dy[f] == 0.0:
+            dx[f], dy[f] = 0.0, 1.0
+    scale = dx * dx + dy * dy
+    a, b = np.empty(n), np.empty(n)
+    for j in joints:
+        if seen[:, j].all() or not seen[:, j].any():
+            continue
+        for f in range(n):
+            rx, ry = out[f, j, 0] - ox[f], out[f, j, 1] - oy[f]
+            a[f] = (rx * dx[f] + ry * dy[f]) / scale[f]
+            b[f] = (rx * -dy[f] + ry * dx[f]) / scale[f]
+        _fill_gaps(times, a, seen[:, j])
+        _fill_gaps(times, b, seen[:, j])
+        for f in range(n):
+            if not seen[f, j]:
+                out[f, j, 0] = ox[f] + a[f] * dx[f] + b[f] * -dy[f]
+                out[f, j, 1] = oy[f] + a[f] * dy[f] + b[f] * dx[f]
+
+
+_BODY = np.array([j for j in range(sk.N_JOINTS) if _forearm(j) is None])
+_HANDS = ((np.array(sk.LEFT_HAND), sk.LELBOW, sk.LWRIST), (np.array(sk.RIGHT_HAND), sk.RELBOW, sk.RWRIST))
 
 
 def fill_missing(times: np.ndarray, kp: np.ndarray) -> np.ndarray:
@@ -42,33 +90,17 @@ def fill_missing(times: np.ndarray, kp: np.ndarray) -> np.ndarray:
     never detected takes its parent's filled position.
     """
     out = kp.astype(np.float64, copy=True)
-    never: list[int] = []
-    frames: dict[tuple[int, int], tuple] = {}  # per arm: its 21 hand points share one forearm frame
-    for j in range(sk.N_JOINTS):  # body joints (0-9) come first, so wrists are filled before hands
-        seen = out[:, j, 2] > 0
-        if seen.all():
-            continue
-        if not seen.any():
-            never.append(j)
-            continue
-        arm = _forearm(j)
-        if arm is None:
-            for c in (0, 1):
-                out[~seen, j, c] = np.interp(times[~seen], times[seen], out[seen, j, c])
-        else:
-            if arm not in frames:
-                origin, along, across = _forearm_frame(out, *arm)
-                frames[arm] = origin, along, across, (along**2).sum(axis=1)
-            origin, along, across, scale = frames[arm]
-            rel = out[:, j, :2] - origin
-            local = [(rel * axis).sum(axis=1) / scale for axis in (along, across)]
-            a, b = (np.interp(times[~seen], times[seen], x[seen]) for x in local)
-            out[~seen, j, :2] = origin[~seen] + a[:, None] * along[~seen] + b[:, None] * across[~seen]
-        out[~seen, j, 2] = 0.0
-    for j in never:  # parents precede children in the PATS order, so one pass suffices
+    times = np.ascontiguousarray(times, np.float64)
+    seen = out[:, :, 2] > 0
+    for j in _BODY:  # body joints first: the hands' forearm frames are made of filled wrists and elbows
+        for c in (0, 1):
+            _fill_gaps(times, out[:, j, c], seen[:, j])
+    for joints, elbow, wrist in _HANDS:
+        _fill_hand(times, out, seen, joints, elbow, wrist)
+    out[:, :, 2][~seen] = 0.0
+    for j in np.flatnonzero(~seen.any(axis=0)):  # parents precede children in the PATS order: one pass
         parent = sk.PARENTS[j]
         out[:, j, :2] = out[:, parent, :2] if parent >= 0 else 0.0
-        out[:, j, 2] = 0.0
     return out
 
 

@@ -94,3 +94,45 @@ def test_a_missed_hand_moves_and_turns_with_its_forearm():
     kp[2, sk.RELBOW, :2] = kp[2, sk.RWRIST, :2] - [50, 0]
     out = pose.fill_missing(times, kp)
     assert np.allclose(out[2, sk.RHAND_ROOT, :2], kp[2, sk.RWRIST, :2] + [10, -5])
+
+
+def _fill_with_np_interp(times: np.ndarray, kp: np.ndarray) -> np.ndarray:
+    """fill_missing as the docstring says it, one joint at a time with np.interp: the reference."""
+    out = kp.astype(np.float64, copy=True)
+    hands = {j: (sk.LELBOW, sk.LWRIST) for j in sk.LEFT_HAND} | {j: (sk.RELBOW, sk.RWRIST) for j in sk.RIGHT_HAND}
+    for j in range(sk.N_JOINTS):  # the body joints come first in the PATS order
+        seen = out[:, j, 2] > 0
+        if seen.all() or not seen.any():
+            continue
+        if j not in hands:
+            for c in (0, 1):
+                out[~seen, j, c] = np.interp(times[~seen], times[seen], out[seen, j, c])
+            continue
+        elbow, wrist = hands[j]
+        along = out[:, wrist, :2] - out[:, elbow, :2]
+        along[(along == 0).all(axis=1)] = [0.0, 1.0]
+        across = np.stack([-along[:, 1], along[:, 0]], axis=1)
+        rel = out[:, j, :2] - out[:, wrist, :2]
+        scale = (along**2).sum(axis=1)
+        a, b = (
+            np.interp(times[~seen], times[seen], ((rel * axis).sum(axis=1) / scale)[seen]) for axis in (along, across)
+        )
+        out[~seen, j, :2] = out[~seen, wrist, :2] + a[:, None] * along[~seen] + b[:, None] * across[~seen]
+    out[:, :, 2][out[:, :, 2] <= 0] = 0.0
+    for j in range(sk.N_JOINTS):
+        if not (kp[:, j, 2] > 0).any():
+            out[:, j, :2] = out[:, sk.PARENTS[j], :2] if sk.PARENTS[j] >= 0 else 0.0
+    return out
+
+
+def test_fill_missing_gives_np_interps_values_to_the_bit():
+    rng = np.random.default_rng(7)
+    for trial in range(300):
+        n = int(rng.integers(1, 120))
+        kp = rng.normal(300, 120, (n, sk.N_JOINTS, 3)).astype(np.float32)
+        kp[:, :, 2] = rng.uniform(0.1, 1, (n, sk.N_JOINTS)) * (rng.random((n, sk.N_JOINTS)) > rng.choice([0, 0.3, 0.9]))
+        kp[:, rng.choice(sk.N_JOINTS, int(rng.integers(0, 6)), replace=False), 2] = 0  # never seen
+        if trial % 5 == 0:
+            kp[:, sk.RWRIST, :2] = kp[:, sk.RELBOW, :2]  # a forearm without length
+        times = np.cumsum(rng.uniform(0.01, 0.1, n)) + rng.uniform(0, 3600)
+        assert pose.fill_missing(times, kp).tobytes() == _fill_with_np_interp(times, kp).tobytes(), trial
