@@ -5,7 +5,9 @@ Usage: python benchmarks/ingest_bench.py [--raw RAW] [--minutes 30] [--speakers 
 Ceilings: (1) parsing the same OpenPose JSON alone (read + simdjson + arrays, nothing else), the files read as
 ingest reads them (`openpose.read_bytes`, one os.read of the file's size, and `openpose.read_ahead` where they
 are not cached) and, as the ceiling was before ingest did so, with Python's open().read() one file after the
-other ("json_open");
+other ("json_open"); (1b) the scan ceiling ("json_scan"): the same files read the same way, each interval's
+keypoint lists found in one compiled pass over its files' bytes (`openpose_scan`, which ingest now uses), the
+ceiling that moved with it; (1) stays as the old ceiling beside it;
 (2) computing the same log-mels alone on audio decoded beforehand. End to end: `pats ingest` with
 --jobs 1 and --jobs 2 into a fresh folder each time, files in the page cache (one warm-up pass); with
 --dask also `--executor` on a local dask cluster of 2 single-thread worker processes, against the 2-process
@@ -32,22 +34,23 @@ from pathlib import Path
 import numpy as np
 import simdjson
 
-from pats import alignment, audio, openpose
+from pats import alignment, audio, openpose, openpose_scan
 from pats.ingest import ingest
 from pats.raw import RawCorpus
 
 HERE = Path(__file__).resolve().parent
 
 
-def _frame_files(raw: Path) -> tuple[list[str], list[tuple[str, float, float]]]:
+def _frame_files(raw: Path) -> tuple[list[list[str]], list[tuple[str, float, float]]]:
+    """Each interval's frame files, and its audio segment."""
     tasks, _ = RawCorpus(raw).plan()
-    frames, segments = [], []
+    intervals, segments = [], []
     for t in tasks:
         index = openpose.index_frames(raw / t.keypoints)
-        frames += [index.path(i) for i in index.between(*alignment.source_frame_range(t.start, t.end, t.fps))]
+        intervals.append([index.path(i) for i in index.between(*alignment.source_frame_range(t.start, t.end, t.fps))])
         if t.audio is not None:
             segments.append((str(raw / t.audio.path), t.audio.offset, t.duration))
-    return frames, segments
+    return intervals, segments
 
 
 def _open_read(path: str) -> bytes:
@@ -55,14 +58,25 @@ def _open_read(path: str) -> bytes:
         return f.read()
 
 
-def _parse_only(paths: list[str], read=openpose.read_bytes, ahead: bool = True) -> int:
-    """The JSON ceiling: read each file (as ingest reads it, with the kernel reading ahead where the files are
-    not cached) and turn its keypoint lists into arrays, nothing more."""
+def _parse_only(intervals: list[list[str]], read=openpose.read_bytes, ahead: bool = True) -> int:
+    """The simdjson ceiling: read each file (as ingest reads it, with the kernel reading ahead where the files
+    are not cached) and turn its keypoint lists into arrays with simdjson, nothing more."""
     parser = simdjson.Parser()
     n = 0
-    with openpose.read_ahead(paths) if ahead else contextlib.nullcontext():
-        for p in paths:
-            n += _parse_one(parser, read(p))
+    for paths in intervals:
+        with openpose.read_ahead(paths) if ahead else contextlib.nullcontext():
+            for p in paths:
+                n += _parse_one(parser, read(p))
+    return n
+
+
+def _scan_only(intervals: list[list[str]]) -> int:
+    """The scan ceiling: read each interval's files as ingest reads them and find their keypoint lists in one
+    compiled pass (openpose_scan, ingest's fast path), nothing more."""
+    n = 0
+    for paths in intervals:
+        with openpose.read_ahead(paths):
+            n += openpose_scan.scan([openpose.read_bytes(p) for p in paths]).rows.size
     return n
 
 
@@ -80,10 +94,10 @@ def _parse_one(parser: simdjson.Parser, data: bytes) -> int:
     return n
 
 
-def _parse_only_open(paths: list[str]) -> int:
-    """The JSON ceiling as it was before ingest read a file in one read of its size and read ahead on a cold disk:
-    Python's buffered open().read(), one file after the other."""
-    return _parse_only(paths, _open_read, ahead=False)
+def _parse_only_open(intervals: list[list[str]]) -> int:
+    """The simdjson ceiling as it was before ingest read a file in one read of its size and read ahead on a cold
+    disk: Python's buffered open().read(), one file after the other."""
+    return _parse_only(intervals, _open_read, ahead=False)
 
 
 def _mels_only(decoded: list[tuple[np.ndarray, int]]) -> int:
@@ -153,7 +167,7 @@ def _end_to_end(raw: Path, work: Path, repeats: int, **kwargs) -> tuple[float, o
 
 def _figures(t_e2e: float, ceilings: dict, frames: int, audio_seconds: float, summary) -> dict:
     """Rates of one end-to-end time and its ratios to the ceilings measured with as many processes."""
-    t_json, t_mel, t_dec = ceilings["json"], ceilings["mel"], ceilings["decode"]
+    t_json, t_mel, t_dec, t_scan = ceilings["json"], ceilings["mel"], ceilings["decode"], ceilings["json_scan"]
     return {
         "seconds_end_to_end": t_e2e,
         "seconds_json_ceiling": t_json,
@@ -167,6 +181,8 @@ def _figures(t_e2e: float, ceilings: dict, frames: int, audio_seconds: float, su
         "combined_ratio": (t_json + t_mel) / t_e2e,
         "seconds_json_open_ceiling": ceilings["json_open"],
         "combined_ratio_open_ceiling": (ceilings["json_open"] + t_mel) / t_e2e,
+        "seconds_json_scan_ceiling": t_scan,
+        "combined_ratio_scan_ceiling": (t_scan + t_mel) / t_e2e,
         "seconds_decode": t_dec,
         "with_decode_ratio": (t_json + t_mel + t_dec) / t_e2e,
         "intervals": summary.ok + summary.partial,
@@ -208,6 +224,7 @@ def main() -> None:
             raw = work / "raw"
             synthesize(raw, speakers=args.speakers, minutes=args.minutes, seed=0)
         frames, segments = _frame_files(raw)
+        n_frames = sum(map(len, frames))
         decoded, audio_seconds, good = [], 0.0, []
         for p, o, d in segments:
             try:
@@ -224,19 +241,20 @@ def main() -> None:
                 for name, fn, items in (
                     ("json", _parse_only, frames),
                     ("json_open", _parse_only_open, frames),
+                    ("json_scan", _scan_only, frames),
                     ("mel", _mels_only, decoded),
                     ("decode", _decode_only, good),
                 )
             }
             t_e2e, summary = _end_to_end(raw, work, args.repeats, jobs=jobs)
-            results[f"jobs{jobs}"] = _figures(t_e2e, ceilings[jobs], len(frames), audio_seconds, summary)
+            results[f"jobs{jobs}"] = _figures(t_e2e, ceilings[jobs], n_frames, audio_seconds, summary)
         results["scaling_2_jobs"] = results["jobs1"]["seconds_end_to_end"] / results["jobs2"]["seconds_end_to_end"]
         if args.dask:
             t_e2e, summary = _dask_end_to_end(raw, work, args.repeats)
-            results["dask2"] = _figures(t_e2e, ceilings[2], len(frames), audio_seconds, summary)
+            results["dask2"] = _figures(t_e2e, ceilings[2], n_frames, audio_seconds, summary)
             results["scaling_dask_2_workers"] = results["jobs1"]["seconds_end_to_end"] / t_e2e
         results["corpus"] = {
-            "source_frames": len(frames),
+            "source_frames": n_frames,
             "audio_seconds": audio_seconds,
             "raw": str(args.raw or "synth"),
             "minutes": args.minutes,
@@ -254,7 +272,8 @@ def main() -> None:
         print(
             f"ingest: {j1['frames_per_s']:.0f} frames/s ({j1['frames_ratio']:.2f} of JSON-only), "
             f"{j1['audio_s_per_s']:.0f} s audio/s ({j1['audio_ratio']:.2f} of log-mel-only), "
-            f"{j1['combined_ratio']:.2f} of JSON+log-mel ({j1['with_decode_ratio']:.2f} counting decoding) with 1 job; "
+            f"{j1['combined_ratio']:.2f} of JSON+log-mel ({j1['with_decode_ratio']:.2f} counting decoding; "
+            f"{j1['combined_ratio_scan_ceiling']:.2f} with the scan ceiling) with 1 job; "
             f"2 jobs {j2['combined_ratio']:.2f} of the 2-process ceiling, {results['scaling_2_jobs']:.2f}x scaling"
         )
         if args.dask:

@@ -37,8 +37,8 @@ def test_the_json_ceiling_parses_the_frame_files_ingest_read(faulty_raw, faulty_
                     read.update(index.path(i) for i in index.between(lo, hi))
                 elif source["role"] == "audio":
                     audio.add((str(faulty_raw / source["path"]), source["offset"]))
-    assert read and Counter(frames) == read
-    assert all(os.path.isfile(p) for p in frames)
+    assert read and Counter(p for paths in frames for p in paths) == read
+    assert all(os.path.isfile(p) for paths in frames for p in paths)
     assert audio <= {(p, o) for p, o, _ in segments}  # plus the segments ingest found undecodable
 
 
