@@ -14,6 +14,7 @@ from typing import Literal
 import librosa
 import librosa.filters  # eager: librosa's lazy loader would import these (about 1 s) in every worker
 import librosa.util
+import numba
 import numpy as np
 import scipy
 import scipy.fft
@@ -323,19 +324,29 @@ def log_mel_512(y: np.ndarray, sr: int) -> np.ndarray:
     return _finite(np.log(out, out=out))
 
 
+@numba.njit(cache=True, nogil=True)
 def _subframe_energy(y16: np.ndarray, starts: np.ndarray, k: int) -> np.ndarray:
-    """Mean square of the k consecutive 160-sample sub-frames from each start; zeros past the end."""
-    e = np.zeros((len(starts), k))
-    offsets = SILENCE_SUBFRAME * np.arange(k + 1)
-    for a in range(0, len(starts), 1024):
-        s = starts[a : a + 1024]
-        lo, hi = s[0], s[-1] + offsets[-1]
-        seg = y16[lo:hi]
-        c = np.zeros(hi - lo + 1)
-        np.cumsum(np.square(seg, dtype=np.float64), out=c[1 : len(seg) + 1])
-        c[len(seg) + 1 :] = c[len(seg)]
-        edges = c[(s - lo)[:, None] + offsets]
-        e[a : a + 1024] = np.diff(edges, axis=1) / SILENCE_SUBFRAME
+    """Mean square of the k consecutive 160-sample sub-frames from each start; zeros past the end.
+
+    Differences of a running sum of squares (float64, added in sample order like np.cumsum) that restarts
+    at every 1024th start: compiled, one pass over the samples instead of four array passes.
+    """
+    n = len(starts)
+    e = np.zeros((n, k))
+    for a in range(0, n, 1024):
+        b = min(a + 1024, n)
+        lo, hi = starts[a], starts[b - 1] + SILENCE_SUBFRAME * k
+        c = np.empty(hi - lo + 1)
+        c[0] = total = 0.0
+        for i in range(hi - lo):
+            if lo + i < len(y16):
+                x = np.float64(y16[lo + i])
+                total += x * x
+            c[i + 1] = total
+        for f in range(a, b):
+            at = starts[f] - lo
+            for j in range(k):
+                e[f, j] = (c[at + SILENCE_SUBFRAME * (j + 1)] - c[at + SILENCE_SUBFRAME * j]) / SILENCE_SUBFRAME
     return e
 
 

@@ -428,3 +428,25 @@ def test_features_equal_the_separate_functions() -> None:
     assert np.array_equal(got["audio/log_mel_400"], A.log_mel_400(y, 44100))
     assert np.array_equal(got["audio/log_mel_512"], A.log_mel_512(y, 44100))
     assert np.array_equal(got["audio/silence"], A.silence(y, 44100, 30))
+
+
+def test_subframe_energy_is_the_cumulative_sum_difference_to_the_bit():
+    """The compiled sub-frame energies equal np.cumsum's differences, chunk restarts and zero padding included."""
+    rng = np.random.default_rng(3)
+    for n, fps, cover in ((1, 15.0, 1.0), (1500, 15.0, 0.7), (2500, 30.0, 1.1), (700, 7.5, 0.0)):
+        edges = np.round(np.arange(n + 1) * (A.SILENCE_SR / fps)).astype(np.int64)
+        k = int((np.diff(edges) // A.SILENCE_SUBFRAME).max())
+        y = rng.normal(0, 0.1, int(edges[-1] * cover)).astype(np.float32)
+        want = np.zeros((n, k))
+        for a in range(0, n, 1024):  # the reference: np.cumsum restarting at every 1024th start
+            s = edges[a : min(a + 1024, n)]
+            hi = s[-1] + A.SILENCE_SUBFRAME * k
+            c = np.zeros(hi - s[0] + 1)
+            seg = y[s[0] : hi]
+            np.cumsum(np.square(seg, dtype=np.float64), out=c[1 : len(seg) + 1])
+            c[len(seg) + 1 :] = c[len(seg)]
+            at = (s - s[0])[:, None] + A.SILENCE_SUBFRAME * np.arange(k + 1)
+            want[a : a + len(s)] = np.diff(c[at], axis=1) / A.SILENCE_SUBFRAME
+        assert A._subframe_energy(y, edges[:-1], k).tobytes() == want.tobytes()
+    flat = np.full(3200, 0.5, np.float32)
+    assert np.array_equal(A._subframe_energy(flat, np.array([0, 1600]), 10), np.full((2, 10), 0.25))
