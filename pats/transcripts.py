@@ -8,12 +8,14 @@ from __future__ import annotations
 
 import csv
 import io
+import itertools
 import json
 import os
 import re
 import stat
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any, NoReturn
 
 import numpy as np
@@ -269,12 +271,14 @@ class _TextGridTokens:
 
     def __init__(self, path: str, text: str) -> None:
         self.path, self.text = path, text
-        self.tokens = _TG_TOKEN.finditer(text)
-        self.pos = 0
+        self.tokens = _TG_TOKEN.findall(text)  # all at once: a match object per token costs more than the parse
+        self.next = 0  # the index of the next token
+        self.at = -1  # the index of the token read last, whose line a message names
         self.long: bool | None = None  # unknown until the first value after the header
 
     def line(self) -> int:
-        return self.text.count("\n", 0, self.pos) + 1
+        pos = next(itertools.islice(_TG_TOKEN.finditer(self.text), self.at, None)).start() if self.at >= 0 else 0
+        return self.text.count("\n", 0, pos) + 1
 
     def fail(self, reason: str) -> NoReturn:
         _fail(self.path, f"line {self.line()}: {reason}")
@@ -282,8 +286,11 @@ class _TextGridTokens:
     def next_value(self, what: str) -> tuple[str, object, str]:
         """The next value as (kind, value, label); kind is 'number', 'string' or 'flag'."""
         label: list[str] = []
-        for m in self.tokens:
-            tok, self.pos = m.group(), m.start()
+        tokens = self.tokens
+        while self.next < len(tokens):
+            self.at = self.next
+            tok = tokens[self.at]
+            self.next += 1
             if tok == '"':
                 self.fail("unterminated string (a truncated file?)")
             if tok[0] == '"':
@@ -305,10 +312,8 @@ class _TextGridTokens:
         got, value, label = self.next_value(what)
         if self.long is None:
             self.long = bool(label)
-        if self.long:
-            m = _LONG_LABEL.fullmatch(label)
-            if m is None or m[1] not in keys:
-                self.fail(f"expected {keys[0]!r} (reading {what}) but found {label[-40:]!r}")
+        if self.long and _label_key(label) not in keys:
+            self.fail(f"expected {keys[0]!r} (reading {what}) but found {label[-40:]!r}")
         if got != kind:
             self.fail(f"expected a {kind} for {what}, found a {got}")
         return value
@@ -334,11 +339,19 @@ class _TextGridTokens:
             self.fail(f"the Praat object is a {cls!r}, not a TextGrid")
 
     def rest_is_empty(self) -> bool:
-        for m in self.tokens:
-            tok, self.pos = m.group(), m.start()
+        for k in range(self.next, len(self.tokens)):
+            self.at = k
+            tok = self.tokens[k]
             if tok[0] != "!" and (self.long is False or tok[0] in '"<0123456789+-.'):
                 return False
         return True
+
+
+@lru_cache(maxsize=4096)
+def _label_key(label: str) -> str | None:
+    """The key a long-format label ends in ("xmin" of "intervals [3]: xmin ="), or None if it is not a label."""
+    m = _LONG_LABEL.fullmatch(label)
+    return None if m is None else m[1]
 
 
 def _parse_textgrid(path: str, text: str) -> _Parsed:
