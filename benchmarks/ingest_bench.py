@@ -14,6 +14,8 @@ ceiling that moved with it; (1) stays as the old ceiling beside it;
 ceilings (the cluster is started and its workers import pats outside the timed part). With --cold, the page
 cache is dropped (`sync; echo 3 > /proc/sys/vm/drop_caches`, which needs root) before every timed run, the
 ceilings' included, so that every file is read from the disk.
+Every repeat is a round of all the ceilings and one ingest, for 1 job and then 2: the figures are medians over
+rounds, and the "paired" ones medians of each round's own ratio (a slow spell of the machine hits both sides).
 Prints one line and writes benchmarks/results/ingest.json (ingest_cold.json with --cold).
 """
 
@@ -152,17 +154,20 @@ def _split(items: list, jobs: int) -> list[list]:
     return [items[i::jobs] for i in range(jobs)]
 
 
+def _ingest_once(raw: Path, out: Path, **kwargs) -> tuple[float, object]:
+    """Seconds of one ingest run into a fresh folder (removed afterwards), and its summary."""
+    drop_caches()
+    t0 = time.perf_counter()
+    summary = ingest(raw, out, **kwargs)
+    seconds = time.perf_counter() - t0
+    shutil.rmtree(out)
+    return seconds, summary
+
+
 def _end_to_end(raw: Path, work: Path, repeats: int, **kwargs) -> tuple[float, object]:
     """Median seconds of `repeats` ingest runs, each into a fresh folder, and the last run's summary."""
-    runs = []
-    for r in range(repeats):
-        out = work / f"out{r}"
-        drop_caches()
-        t0 = time.perf_counter()
-        summary = ingest(raw, out, **kwargs)
-        runs.append(time.perf_counter() - t0)
-        shutil.rmtree(out)
-    return statistics.median(runs), summary
+    runs = [_ingest_once(raw, work / f"out{r}", **kwargs) for r in range(repeats)]
+    return statistics.median(t for t, _ in runs), runs[-1][1]
 
 
 def _figures(t_e2e: float, ceilings: dict, frames: int, audio_seconds: float, summary) -> dict:
@@ -233,22 +238,39 @@ def main() -> None:
                 good.append((p, o, d))
             except audio.AudioError:
                 pass  # a deliberately broken file of a --faults corpus: ingest rejects it too
-        _parse_only(frames)  # warm the page cache
+        parts = (
+            ("json", _parse_only, frames),
+            ("json_open", _parse_only_open, frames),
+            ("json_scan", _scan_only, frames),
+            ("mel", _mels_only, decoded),
+            ("decode", _decode_only, good),
+        )
+        for _, fn, items in parts:  # warm the page cache, and load what each part imports or compiles
+            fn(items)
+        _ingest_once(raw, work / "warm-up", jobs=1)
+        # Rounds interleave the ceilings and ingest, one of each per job count, so that a slow spell of the
+        # machine slows both; the paired figures are medians over rounds of each round's own ratio.
+        rounds: dict[int, list[tuple[dict, float]]] = {1: [], 2: []}
+        for r in range(args.repeats):
+            for jobs in (1, 2):
+                c = {name: _timed(fn, _split(items, jobs), jobs) for name, fn, items in parts}
+                seconds, summary = _ingest_once(raw, work / f"out{r}", jobs=jobs)
+                rounds[jobs].append((c, seconds))
         results, ceilings = {}, {}
         for jobs in (1, 2):
-            ceilings[jobs] = {
-                name: statistics.median(_timed(fn, _split(items, jobs), jobs) for _ in range(args.repeats))
-                for name, fn, items in (
-                    ("json", _parse_only, frames),
-                    ("json_open", _parse_only_open, frames),
-                    ("json_scan", _scan_only, frames),
-                    ("mel", _mels_only, decoded),
-                    ("decode", _decode_only, good),
-                )
-            }
-            t_e2e, summary = _end_to_end(raw, work, args.repeats, jobs=jobs)
-            results[f"jobs{jobs}"] = _figures(t_e2e, ceilings[jobs], n_frames, audio_seconds, summary)
+            ceilings[jobs] = {name: statistics.median(c[name] for c, _ in rounds[jobs]) for name, _, _ in parts}
+            t_e2e = statistics.median(t for _, t in rounds[jobs])
+            figures = _figures(t_e2e, ceilings[jobs], n_frames, audio_seconds, summary)
+            for key, json_part in (
+                ("combined_ratio_paired", "json"),
+                ("combined_ratio_scan_ceiling_paired", "json_scan"),
+            ):
+                figures[key] = statistics.median((c[json_part] + c["mel"]) / t for c, t in rounds[jobs])
+            results[f"jobs{jobs}"] = figures
         results["scaling_2_jobs"] = results["jobs1"]["seconds_end_to_end"] / results["jobs2"]["seconds_end_to_end"]
+        results["scaling_2_jobs_paired"] = statistics.median(
+            one / two for (_, one), (_, two) in zip(rounds[1], rounds[2])
+        )
         if args.dask:
             t_e2e, summary = _dask_end_to_end(raw, work, args.repeats)
             results["dask2"] = _figures(t_e2e, ceilings[2], n_frames, audio_seconds, summary)
@@ -273,8 +295,10 @@ def main() -> None:
             f"ingest: {j1['frames_per_s']:.0f} frames/s ({j1['frames_ratio']:.2f} of JSON-only), "
             f"{j1['audio_s_per_s']:.0f} s audio/s ({j1['audio_ratio']:.2f} of log-mel-only), "
             f"{j1['combined_ratio']:.2f} of JSON+log-mel ({j1['with_decode_ratio']:.2f} counting decoding; "
-            f"{j1['combined_ratio_scan_ceiling']:.2f} with the scan ceiling) with 1 job; "
-            f"2 jobs {j2['combined_ratio']:.2f} of the 2-process ceiling, {results['scaling_2_jobs']:.2f}x scaling"
+            f"{j1['combined_ratio_scan_ceiling']:.2f} with the scan ceiling; paired by round "
+            f"{j1['combined_ratio_paired']:.2f} and {j1['combined_ratio_scan_ceiling_paired']:.2f}) with 1 job; "
+            f"2 jobs {j2['combined_ratio']:.2f} of the 2-process ceiling, {results['scaling_2_jobs']:.2f}x scaling "
+            f"({results['scaling_2_jobs_paired']:.2f}x paired)"
         )
         if args.dask:
             print(
