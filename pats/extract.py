@@ -250,6 +250,15 @@ def _frames_collide(task: Task, raw: Path, settings: Settings, reject: _Rejector
     return False
 
 
+def prepare() -> None:
+    """Load in this process what extraction otherwise loads on first use: the compiled readers (built on a new
+    installation, about 15 s, then read from numba's cache) and librosa's lazily imported parts. Worker
+    processes forked afterwards inherit them, instead of each loading them (about 2 s) on its first interval."""
+    openpose.parse_frames([b'{"people":[]}'], ["prepare"])
+    pose.fill_missing(np.arange(2.0), np.ones((2, sk.N_JOINTS, 3), np.float32))
+    audio.features(np.zeros(audio.SR_400 // 10, np.float32), audio.SR_400, 1)
+
+
 def extract(task: Task, raw: Path, settings: Settings) -> Extracted:
     """Compute every modality of one interval; a bad modality is recorded and left out, never raised.
 

@@ -18,7 +18,7 @@ import pandas as pd
 
 from . import __version__, alignment, audio, executors, pose, shards, transcripts
 from .corpus import read_manifest, split_digest
-from .extract import Extracted, Settings, extract, read_words
+from .extract import Extracted, Settings, extract, prepare, read_words
 from .raw import RawCorpus, Task, video_key
 from .rejects import Reject
 from .rejects import table as rejects_table
@@ -307,6 +307,8 @@ def ingest(
     files = sorted({str(raw / t.transcript.path) for t in tasks if t.transcript is not None})
     with _mapper(min(jobs, len(files)), raw, settings, dask=dask, user=user) as pmap:
         vocab = Vocabulary.build(w for words in pmap(_words_of, files) for w in words)
+    if dask is None and user is None:
+        prepare()  # here, before the workers fork: they inherit it
     with _mapper(jobs, raw, settings, vocab, dask=dask, user=user) as pmap:
         params = feature_params(settings)
         plan = plan_shards(tasks, shard_seconds)

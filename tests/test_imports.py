@@ -59,3 +59,17 @@ def test_the_installed_command_is_importable_as_pats_cli_outside_the_checkout(tm
         cwd=tmp_path,
     )
     assert out.stdout.strip() == "True"
+
+
+def test_prepare_loads_the_compiled_readers_and_librosas_lazy_parts_for_workers_to_inherit():
+    child = r"""
+import json, sys
+from pats import audio, extract, openpose_scan, pose
+kernels = (openpose_scan._scan, pose._fill_gaps, pose._fill_hand, audio._subframe_energy)
+before = [len(k.signatures) for k in kernels], "librosa.util.utils" in sys.modules
+extract.prepare()
+print(json.dumps([before, ([len(k.signatures) for k in kernels], "librosa.util.utils" in sys.modules)]))
+"""
+    out = subprocess.run([sys.executable, "-c", child], capture_output=True, text=True, check=True)
+    before, after = json.loads(out.stdout.strip().splitlines()[-1])
+    assert before == [[0, 0, 0, 0], False] and after == [[1, 1, 1, 1], True]
