@@ -271,6 +271,11 @@ def main() -> None:
         results["scaling_2_jobs_paired"] = statistics.median(
             one / two for (_, one), (_, two) in zip(rounds[1], rounds[2])
         )
+        # What the machine gave a second process meanwhile: near 2 on a quiet one, less where its other
+        # tenants take the second core. Ingest's scaling is to be read against it.
+        results["ceiling_scaling_2_processes_paired"] = statistics.median(
+            (c1["json"] + c1["mel"]) / (c2["json"] + c2["mel"]) for (c1, _), (c2, _) in zip(rounds[1], rounds[2])
+        )
         if args.dask:
             t_e2e, summary = _dask_end_to_end(raw, work, args.repeats)
             results["dask2"] = _figures(t_e2e, ceilings[2], n_frames, audio_seconds, summary)
@@ -298,7 +303,8 @@ def main() -> None:
             f"{j1['combined_ratio_scan_ceiling']:.2f} with the scan ceiling; paired by round "
             f"{j1['combined_ratio_paired']:.2f} and {j1['combined_ratio_scan_ceiling_paired']:.2f}) with 1 job; "
             f"2 jobs {j2['combined_ratio']:.2f} of the 2-process ceiling, {results['scaling_2_jobs']:.2f}x scaling "
-            f"({results['scaling_2_jobs_paired']:.2f}x paired)"
+            f"({results['scaling_2_jobs_paired']:.2f}x paired; the ceilings scaled "
+            f"{results['ceiling_scaling_2_processes_paired']:.2f}x)"
         )
         if args.dask:
             print(
