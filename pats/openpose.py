@@ -189,7 +189,7 @@ def read_frames(paths: Sequence[str]) -> tuple[list[np.ndarray | OpenPoseError],
         try:
             blobs.append(read_bytes(path))
         except OSError as exc:
-            unread[f] = OpenPoseError(f"{path}: cannot be read ({exc.strerror})")
+            unread[f] = _unreadable(path, exc)
             blobs.append(b"")
     parsed = parse_frames(blobs, paths)
     for f, error in unread.items():
@@ -202,8 +202,12 @@ def read_frame(path: str | os.PathLike) -> tuple[np.ndarray, bytes]:
     try:
         data = read_bytes(path)
     except OSError as exc:
-        raise OpenPoseError(f"{path}: cannot be read ({exc.strerror})") from None
+        raise _unreadable(path, exc) from None
     return parse_frame(data, str(path)), data
+
+
+def _unreadable(path: str | os.PathLike, exc: OSError) -> OpenPoseError:
+    return OpenPoseError(f"{path}: cannot be read ({exc.strerror})")
 
 
 def read_bytes(path: str | os.PathLike) -> bytes:
