@@ -112,18 +112,19 @@ def _pose(task: Task, raw: Path, settings: Settings, reject: _Rejector, sources:
     frames = np.arange(lo, min(hi, int(index.numbers[-1])) + 1, dtype=np.int64)
     nobody = np.zeros((0, sk.N_JOINTS, 3), np.float32)
     people = [nobody] * len(frames)
-    paths = [index.path(i) for i in positions]
+    names = index.names[positions.start : positions.stop]
+    paths = [os.path.join(index.folder, name) for name in names]
     with openpose.read_ahead(paths):
         parsed, blobs = openpose.read_frames(paths)
     # CRC-32 over every read frame file's name and bytes: cheap next to parsing, enough to see a change
     checked: list[bytes] = []
-    for i, path, kp, blob in zip(positions, paths, parsed, blobs):
+    for slot, name, path, kp, blob in zip((numbers - lo).tolist(), names, paths, parsed, blobs):
         if isinstance(kp, openpose.OpenPoseError):
             reject("pose", os.path.relpath(path, raw), "json_invalid", str(kp).split(": ", 1)[-1], "frame dropped")
             kp = nobody
         else:
-            checked += (index.names[i].encode(), blob)
-        people[int(index.numbers[i]) - lo] = kp
+            checked += (name.encode(), blob)
+        people[slot] = kp
     crc = zlib.crc32(b"".join(checked))
     sources.append(
         {"role": "keypoints", "path": folder, "frames": [int(numbers[0]), int(numbers[-1])], "crc32": f"{crc:08x}"}
