@@ -307,18 +307,18 @@ def ingest(
     files = sorted({str(raw / t.transcript.path) for t in tasks if t.transcript is not None})
     with _mapper(min(jobs, len(files)), raw, settings, dask=dask, user=user) as pmap:
         vocab = Vocabulary.build(w for words in pmap(_words_of, files) for w in words)
-    if dask is None and user is None:
+    params = feature_params(settings)
+    plan = plan_shards(tasks, shard_seconds)
+    digests = {name: _digest([params, vocab.digest(), [asdict(t) for t in group]]) for name, group in plan}
+    records = _reusable(shard_dir, digests)
+    summary = Summary(rows=len(corpus.table), shards_reused=len(records))
+    pending = [(name, group) for name, group in plan if name not in records]
+    done, total = len(tasks) - sum(len(g) for _, g in pending), len(tasks)
+    if progress:
+        progress(done, total)
+    if pending and dask is None and user is None:
         prepare()  # here, before the workers fork: they inherit it
     with _mapper(jobs, raw, settings, vocab, dask=dask, user=user) as pmap:
-        params = feature_params(settings)
-        plan = plan_shards(tasks, shard_seconds)
-        digests = {name: _digest([params, vocab.digest(), [asdict(t) for t in group]]) for name, group in plan}
-        records = _reusable(shard_dir, digests)
-        summary = Summary(rows=len(corpus.table), shards_reused=len(records))
-        pending = [(name, group) for name, group in plan if name not in records]
-        done, total = len(tasks) - sum(len(g) for _, g in pending), len(tasks)
-        if progress:
-            progress(done, total)
         results = pmap(_work, [t for _, group in pending for t in group])
         writer = None
         writing: tuple[str, list[dict], Future] | None = None  # the shard whose bytes go to disk meanwhile
