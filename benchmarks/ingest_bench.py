@@ -49,7 +49,7 @@ def _frame_files(raw: Path) -> tuple[list[list[str]], list[tuple[str, float, flo
     intervals, segments = [], []
     for t in tasks:
         index = openpose.index_frames(raw / t.keypoints)
-        intervals.append([index.path(i) for i in index.between(*alignment.source_frame_range(t.start, t.end, t.fps))])
+        intervals.append(index.paths(index.between(*alignment.source_frame_range(t.start, t.end, t.fps))))
         if t.audio is not None:
             segments.append((str(raw / t.audio.path), t.audio.offset, t.duration))
     return intervals, segments

@@ -113,7 +113,7 @@ def _pose(task: Task, raw: Path, settings: Settings, reject: _Rejector, sources:
     nobody = np.zeros((0, sk.N_JOINTS, 3), np.float32)
     people = [nobody] * len(frames)
     names = index.names[positions.start : positions.stop]
-    paths = [os.path.join(index.folder, name) for name in names]
+    paths = index.paths(positions)
     with openpose.read_ahead(paths):
         parsed, blobs = openpose.read_frames(paths)
     # CRC-32 over every read frame file's name and bytes: cheap next to parsing, enough to see a change

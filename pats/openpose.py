@@ -30,15 +30,27 @@ _HAND_BYTES = 8 * 3 * sk.OPENPOSE_HAND_SIZE  # a hand's 63 float64s
 _NO_HAND = bytes(_HAND_BYTES)  # zeros: no hand model run, or nothing detected
 
 
-def _gather(n_body: int, body: tuple[int, ...]) -> np.ndarray:
-    """Positions in a person's float64s (body, then left and right hand) of the PATS (52, 3) array, flattened."""
+def _gather(hands_at: int, body: tuple[int, ...]) -> np.ndarray:
+    """Positions of the PATS (52, 3) array, flattened, in a person's float64s: the body's triples from 0, then
+    the left and the right hand's from `hands_at`."""
     joints = (3 * np.asarray(body)[:, None] + np.arange(3)).ravel()
-    return np.concatenate([joints, 3 * n_body + np.arange(2 * 3 * sk.OPENPOSE_HAND_SIZE)])
+    return np.concatenate([joints, hands_at + np.arange(2 * 3 * sk.OPENPOSE_HAND_SIZE)])
 
 
-_GATHER = {model: _gather(n, sk.OPENPOSE_BODY[model]) for n, model in sk.OPENPOSE_BODY_SIZE.items()}
+# parse_frame's persons hold the hands right after the body; openpose_scan's rows at a fixed place.
+_GATHER = {model: _gather(3 * n, sk.OPENPOSE_BODY[model]) for n, model in sk.OPENPOSE_BODY_SIZE.items()}
+_ROW_GATHER = {
+    3 * n: _gather(openpose_scan.LEFT, sk.OPENPOSE_BODY[model]) for n, model in sk.OPENPOSE_BODY_SIZE.items()
+}
 #: A float64 below this in magnitude rounds to a finite float32 (2^128 - 2^103 is the midpoint above FLT_MAX).
 _FLOAT32_BOUND = float(2**128 - 2**103)
+
+
+def _fit_float32(values: np.ndarray) -> np.ndarray:
+    """Whether each row (the last axis) of float64s rounds to finite float32s; NaN does not."""
+    return np.abs(values).max(axis=-1, initial=0.0) < _FLOAT32_BOUND
+
+
 _PARSER = simdjson.Parser()
 _REUSE = "Tried to re-use a parser"  # the start of simdjson's RuntimeError while a document's elements live
 
@@ -107,7 +119,7 @@ def parse_frame(data: bytes, path: str = "<bytes>") -> np.ndarray:
         values = np.frombuffer(numbers)[_GATHER[model]]
     else:
         values = np.concatenate([np.frombuffer(numbers)[_GATHER[model]] for model, numbers in persons])
-    if not np.abs(values).max() < _FLOAT32_BOUND:  # NaN fails this too
+    if not _fit_float32(values):
         raise OpenPoseError(f"{path}: keypoints hold NaN, infinite or out-of-range (beyond float32) values")
     return values.astype(np.float32).reshape(len(persons), sk.N_JOINTS, 3)
 
@@ -146,15 +158,6 @@ def _parse(data: bytes, path: str) -> list[tuple[str, bytes]]:
     return persons  # bytes only: the document's elements die here, so the parser can be reused
 
 
-def _row_gather(body: tuple[int, ...]) -> np.ndarray:
-    """Positions in an openpose_scan row of the PATS (52, 3) array, flattened."""
-    joints = (3 * np.asarray(body)[:, None] + np.arange(3)).ravel()
-    return np.concatenate([joints, openpose_scan.LEFT + np.arange(2 * openpose_scan.HAND)])
-
-
-_ROW_GATHER = {3 * n: _row_gather(sk.OPENPOSE_BODY[model]) for n, model in sk.OPENPOSE_BODY_SIZE.items()}
-
-
 def parse_frames(blobs: Sequence[bytes], paths: Sequence[str]) -> list[np.ndarray | OpenPoseError]:
     """parse_frame over many files' bytes at once: per file its keypoints, or the error parse_frame raises.
 
@@ -167,7 +170,7 @@ def parse_frames(blobs: Sequence[bytes], paths: Sequence[str]) -> list[np.ndarra
         of_size = found.body == size
         values[of_size] = found.rows[of_size][:, gather]
     ok = found.ok.copy()
-    ok[found.frame[~(np.abs(values).max(axis=1, initial=0.0) < _FLOAT32_BOUND)]] = False  # parse_frame says why
+    ok[found.frame[~_fit_float32(values)]] = False  # parse_frame says why
     people = values.astype(np.float32).reshape(-1, sk.N_JOINTS, 3)
     ends = np.cumsum(np.bincount(found.frame, minlength=len(blobs)))
     out: list[np.ndarray | OpenPoseError] = []
@@ -295,6 +298,10 @@ class FrameIndex:
     def path(self, i: int) -> str:
         """Full path of the i-th frame file."""
         return os.path.join(self.folder, self.names[i])
+
+    def paths(self, positions: range) -> list[str]:
+        """Full paths of the frame files at `positions` (from `between`)."""
+        return [os.path.join(self.folder, name) for name in self.names[positions.start : positions.stop]]
 
     def between(self, lo: int, hi: int) -> range:
         """Positions of the frames whose numbers lie in [lo, hi]."""

@@ -190,15 +190,10 @@ def _is(b, s, e, word):
 
 @numba.njit(cache=True, nogil=True)
 def _key_id(b, s, e):
+    """The id (1-6) of the key b[s:e] among _KEYS, or 0."""
     for k in range(_KEY_TABLE.shape[0]):
-        if _KEY_LENGTH[k] == e - s:
-            same = True
-            for j in range(e - s):
-                if b[s + j] != _KEY_TABLE[k, j]:
-                    same = False
-                    break
-            if same:
-                return k + 1
+        if _is(b, s, e, _KEY_TABLE[k, : _KEY_LENGTH[k]]):
+            return k + 1
     return 0
 
 

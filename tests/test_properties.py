@@ -22,8 +22,8 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import rawcorpus as rc
+from pats import extract
 from pats import openpose as op
-from pats import pose
 from pats import skeleton as sk
 from pats.raw import COLUMNS, RawCorpus, RawCorpusError
 from pats.rejects import CODES
@@ -62,8 +62,7 @@ def no_hang(seconds: int = HANG_SECONDS):
 def _compiled():
     """The compiled readers built (or loaded from numba's cache) before any deadline runs: a fresh clone
     compiles them in its first call, which takes seconds."""
-    op.parse_frames([b'{"people":[]}'], ["warm-up"])
-    pose.fill_missing(np.arange(2.0), np.ones((2, sk.N_JOINTS, 3), np.float32))
+    extract.prepare()
 
 
 @pytest.fixture(scope="module")
