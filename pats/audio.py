@@ -98,6 +98,7 @@ SILENCE_RULE: dict = {
 
 _CHUNK_400 = 1024
 _CHUNK_512 = 256
+_PCM16_SCALE = np.float32(2.0**-15)
 
 
 @contextlib.contextmanager
@@ -137,16 +138,24 @@ def read_segment(
                 raise AudioError(f"{path}: segment starts at {start:.3f} s but the file ends at {total / sr:.3f} s")
             n = total - s0 if duration is None else round(duration * sr)
             pre = min(s0, round(MP3_PREROLL * sr)) if f.format == "MP3" else 0
+            # 16-bit PCM is read as int16 and scaled here: libsndfile's own float conversion takes ten times as
+            # long, and int16 x 2**-15 is exact in float32, the value libsndfile gives.
+            pcm16 = f.subtype == "PCM_16"
             with _quiet_stderr() if f.format == "MP3" else contextlib.nullcontext():
                 f.seek(s0 - pre)
-                data = f.read(pre + min(n, total - s0), dtype="float32", always_2d=True)[pre:]
+                data = f.read(pre + min(n, total - s0), dtype="int16" if pcm16 else "float32", always_2d=True)[pre:]
             if f.subtype in ("FLOAT", "DOUBLE") and not np.isfinite(data).all():
                 raise AudioError(f"{path}: the segment contains NaN or infinite samples")
     except AudioError:
         raise
     except (sf.LibsndfileError, RuntimeError, OSError) as e:
         raise AudioError(f"{path}: cannot decode audio, not a supported format or corrupt (libsndfile: {e})") from e
-    y = data[:, 0].copy() if data.shape[1] == 1 else data.mean(axis=1, dtype=np.float32)
+    if data.shape[1] == 1:
+        y = np.multiply(data[:, 0], _PCM16_SCALE, dtype=np.float32) if pcm16 else data[:, 0].copy()
+    else:
+        if pcm16:
+            data = np.multiply(data, _PCM16_SCALE, dtype=np.float32)
+        y = data.mean(axis=1, dtype=np.float32)
     if len(y) < n:
         missing = n - len(y)
         if missing > tolerance * sr:

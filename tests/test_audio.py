@@ -286,6 +286,26 @@ def test_read_segment_mp3_matches_full_decode(tmp_path):
         np.testing.assert_allclose(seg, full[s0 : s0 + sr], atol=1e-4)
 
 
+@pytest.mark.parametrize("fmt", ["wav", "flac"])
+def test_read_segment_16_bit_pcm_equals_libsndfile_float_decode(tmp_path, test_signal, fmt):
+    """16-bit PCM is read as int16 and scaled by 2**-15: the same float32 bits as libsndfile's own conversion,
+    mono and stereo, the full range included."""
+    data, sr = test_signal
+    edges = np.array([[-1.0, 1.0], [1.0, -1.0], [-32767 / 32768, 1 / 32768]], np.float32)  # -32768, 32767, ...
+    data = np.concatenate([edges, data])
+    for channels in (data[:, 0], data):
+        p = tmp_path / f"x{channels.ndim}.{fmt}"
+        sf.write(p, channels, sr, subtype="PCM_16")
+        full, _ = sf.read(p, dtype="float32", always_2d=True)
+        assert full.min() == -1.0 and (full == 32767 / 32768).any()
+        for start, dur in [(0.0, 1.0), (1.2345, 0.321)]:
+            y, _ = A.read_segment(p, start, dur)
+            s0 = round(start * sr)
+            want = full[s0 : s0 + len(y)].mean(axis=1, dtype=np.float32)
+            assert y.dtype == np.float32 and y.flags.c_contiguous
+            np.testing.assert_array_equal(y.view(np.int32), want.view(np.int32))
+
+
 def test_read_segment_averages_stereo(tmp_path, test_signal):
     data, sr = test_signal
     p = tmp_path / "stereo.wav"
