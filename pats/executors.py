@@ -14,6 +14,7 @@ import multiprocessing as mp
 import os
 import pickle
 import signal
+import struct
 import sys
 import threading
 import traceback
@@ -188,7 +189,7 @@ class _Workers:
     def _recv(self, w: int) -> tuple:
         """Worker w's next message; raises its init's exception where that failed, WorkerDied where it died."""
         try:
-            job, ok, value = self.conns[w].recv()
+            job, ok, value = _read_reply(self.conns[w])
         except (EOFError, OSError):  # it died before or while writing the message
             raise self._death(w) from None
         if job < 0:  # its init failed, and it exited: that is the error, not its death
@@ -253,17 +254,55 @@ def _serve(conn: Connection, inherited: list[Connection], init: Callable, initar
 
 
 def _reply(conn: Connection, job: int, ok: bool, value: object) -> None:
-    """Send a result or an exception; one that cannot be pickled goes as a RuntimeError with its traceback."""
+    """Send a result or an exception; one that cannot be pickled goes as a RuntimeError with its traceback.
+
+    The result's buffers (numpy arrays) travel out of band, after the pickle: each is written from its array
+    and read into its own buffer, without the copies of an in-band pickle (into the pickle, out of it, and
+    multiprocessing's own reading in pieces)."""
+    buffers: list[pickle.PickleBuffer] = []
     try:
-        message = pickle.dumps((job, ok, value), protocol=pickle.HIGHEST_PROTOCOL)
+        message = pickle.dumps((job, ok, value), protocol=5, buffer_callback=buffers.append)
         if not ok:
-            pickle.loads(message)  # an exception class whose pickle cannot be loaded again is not rare
+            pickle.loads(message, buffers=buffers)  # an exception class whose pickle cannot be loaded again is not rare
     except Exception as exc:
         if ok:
             value = exc
         text = "".join(traceback.format_exception(value)) if isinstance(value, BaseException) else repr(value)
+        buffers = []
         message = pickle.dumps((job, False, RuntimeError(f"a worker's result could not be sent back:\n{text}")))
+    raws = [b.raw() for b in buffers]
+    conn.send_bytes(struct.pack(f"<{1 + len(raws)}Q", len(raws), *(r.nbytes for r in raws)))
     conn.send_bytes(message)
+    for raw in raws:
+        if _RAW_FD:
+            while raw:
+                raw = raw[os.write(conn.fileno(), raw) :]
+        else:
+            conn.send_bytes(raw)
+
+
+#: Whether a Connection's fileno() is a file descriptor that os.write and os.readv take (a socket, here):
+#: then the buffers go unframed, straight from and into place (Connection.recv_bytes_into copies twice).
+_RAW_FD = os.name == "posix"
+
+
+def _read_reply(conn: Connection) -> tuple:
+    """A message of `_reply`: the pickle, and its buffers read straight into place."""
+    head = conn.recv_bytes()
+    sizes = struct.unpack(f"<{len(head) // 8}Q", head)[1:]
+    message = conn.recv_bytes()
+    buffers = [bytearray(size) for size in sizes]
+    for buf in buffers:
+        if _RAW_FD:
+            view = memoryview(buf)
+            while view:
+                n = os.readv(conn.fileno(), [view])
+                if n == 0:
+                    raise EOFError("the worker's end closed in the middle of a result")
+                view = view[n:]
+        else:
+            conn.recv_bytes_into(buf)
+    return pickle.loads(message, buffers=buffers)
 
 
 def check_dask(address: str) -> None:

@@ -10,6 +10,7 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from pats.executors import WorkerDied, process_map
@@ -61,7 +62,11 @@ def _writing(tid: int) -> bool:
 
 
 class _DiesWhileSent:
-    """A result that kills its worker while the big write of its 64 MB is under way: half a message is sent."""
+    """A result that kills its worker while the big write of its 256 MB is under way: half a message is sent.
+    As bytes it travels inside the pickle; as a numpy array, out of band after it."""
+
+    def __init__(self, array: bool = False):
+        self.array = array
 
     def __reduce__(self):
         tid = threading.get_native_id()
@@ -72,11 +77,28 @@ class _DiesWhileSent:
             os.kill(os.getpid(), signal.SIGKILL)
 
         threading.Thread(target=watch, daemon=True).start()
+        if self.array:
+            return np.asarray, (np.ones(32 << 20),)
         return bytes, (b"x" * (256 << 20),)
 
 
-def _dies_while_sending(x: int):
-    return _DiesWhileSent() if x == 1 else x
+def _dies_while_sending(array: bool, x: int):
+    return _DiesWhileSent(array) if x == 1 else x
+
+
+def _arrays(x: int) -> dict:
+    rng = np.random.default_rng(x)
+    a = rng.standard_normal((300, 104)).astype(np.float32)
+    return {
+        "c": a,
+        "fortran": np.asfortranarray(rng.standard_normal((50, 7))),
+        "strided": a[::3, 1::2],
+        "empty": np.zeros((0, 104), np.float32),
+        "scalar": np.float64(x),
+        "words": np.array(["ein", "Wort", ""], dtype=object),
+        "bytes": bytearray(b"\x00\x01" * x),
+        "int": x,
+    }
 
 
 def _run(fn, items, jobs=2, init=_nothing):
@@ -136,11 +158,28 @@ def test_a_killed_worker_stops_the_map_with_a_message():
     assert not mp.active_children()  # the other worker, busy or not, is gone too
 
 
-def test_a_worker_killed_while_writing_its_result_is_an_error_not_a_hang():
+@pytest.mark.parametrize("array", [False, True], ids=["in the pickle", "out of band"])
+def test_a_worker_killed_while_writing_its_result_is_an_error_not_a_hang(array):
     # the case that hangs concurrent.futures: half a result in a pipe that the other workers keep open
     with pytest.raises(WorkerDied, match="signal 9"):
-        _run(_dies_while_sending, range(50))
+        _run(functools.partial(_dies_while_sending, array), range(50))
     assert not mp.active_children()
+
+
+def test_arrays_come_back_exactly_whatever_their_layout():
+    got = _run(_arrays, range(6))
+    for x, result in enumerate(got):
+        want = _arrays(x)
+        assert result.keys() == want.keys()
+        for key, value in want.items():
+            assert type(result[key]) is type(value), key
+            if isinstance(value, np.ndarray):
+                assert result[key].dtype == value.dtype and result[key].shape == value.shape, key
+                assert result[key].flags.writeable
+                np.testing.assert_array_equal(result[key], value)
+            else:
+                assert result[key] == value, key
+    assert got[0]["fortran"].flags.f_contiguous and got[0]["c"].flags.c_contiguous
 
 
 def test_stopping_early_leaves_no_worker_behind():
