@@ -8,7 +8,9 @@ are not cached) and, as the ceiling was before ingest did so, with Python's open
 other ("json_open"); (1b) the scan ceiling ("json_scan"): the same files read the same way, each interval's
 keypoint lists found in one compiled pass over its files' bytes (`openpose_scan`, which ingest now uses), the
 ceiling that moved with it; (1) stays as the old ceiling beside it;
-(2) computing the same log-mels alone on audio decoded beforehand. End to end: `pats ingest` with
+(2) computing the same log-mels alone on audio decoded beforehand. Not ceilings of the issue's, but work ingest
+cannot skip, timed alone beside them: decoding the audio segments ("decode"), and writing the shards' bytes to
+disk, each file written and fsynced ("write", the bytes of the warm-up run's shards). End to end: `pats ingest` with
 --jobs 1 and --jobs 2 into a fresh folder each time, files in the page cache (one warm-up pass); with
 --dask also `--executor` on a local dask cluster of 2 single-thread worker processes, against the 2-process
 ceilings (the cluster is started and its workers import pats outside the timed part). With --cold, the page
@@ -119,6 +121,20 @@ def _decode_only(segments: list[tuple[str, float, float]]) -> int:
     return sum(len(audio.read_segment(p, o, d)[0]) for p, o, d in segments)
 
 
+_SCRATCH: dict[str, Path] = {}
+
+
+def _write_only(images: list[bytes]) -> int:
+    """Not a ceiling of the issue's, but work ingest must do too: the finished shards' bytes written to disk
+    and fsynced, as ShardWriter.commit writes them (no HDF5)."""
+    for i, image in enumerate(images):
+        with open(_SCRATCH["dir"] / f"{os.getpid()}-{time.monotonic_ns()}-{i}", "wb") as f:
+            f.write(image)
+            f.flush()
+            os.fsync(f.fileno())
+    return sum(map(len, images))
+
+
 _COLD = {"on": False}
 DROP_CACHES = "/proc/sys/vm/drop_caches"
 
@@ -154,13 +170,14 @@ def _split(items: list, jobs: int) -> list[list]:
     return [items[i::jobs] for i in range(jobs)]
 
 
-def _ingest_once(raw: Path, out: Path, **kwargs) -> tuple[float, object]:
-    """Seconds of one ingest run into a fresh folder (removed afterwards), and its summary."""
+def _ingest_once(raw: Path, out: Path, keep: bool = False, **kwargs) -> tuple[float, object]:
+    """Seconds of one ingest run into a fresh folder (removed afterwards unless `keep`), and its summary."""
     drop_caches()
     t0 = time.perf_counter()
     summary = ingest(raw, out, **kwargs)
     seconds = time.perf_counter() - t0
-    shutil.rmtree(out)
+    if not keep:
+        shutil.rmtree(out)
     return seconds, summary
 
 
@@ -173,6 +190,7 @@ def _end_to_end(raw: Path, work: Path, repeats: int, **kwargs) -> tuple[float, o
 def _figures(t_e2e: float, ceilings: dict, frames: int, audio_seconds: float, summary) -> dict:
     """Rates of one end-to-end time and its ratios to the ceilings measured with as many processes."""
     t_json, t_mel, t_dec, t_scan = ceilings["json"], ceilings["mel"], ceilings["decode"], ceilings["json_scan"]
+    t_write = ceilings["write"]
     return {
         "seconds_end_to_end": t_e2e,
         "seconds_json_ceiling": t_json,
@@ -190,6 +208,8 @@ def _figures(t_e2e: float, ceilings: dict, frames: int, audio_seconds: float, su
         "combined_ratio_scan_ceiling": (t_scan + t_mel) / t_e2e,
         "seconds_decode": t_dec,
         "with_decode_ratio": (t_json + t_mel + t_dec) / t_e2e,
+        "seconds_write": t_write,
+        "with_decode_and_write_ratio": (t_json + t_mel + t_dec + t_write) / t_e2e,
         "intervals": summary.ok + summary.partial,
     }
 
@@ -238,21 +258,32 @@ def main() -> None:
                 good.append((p, o, d))
             except audio.AudioError:
                 pass  # a deliberately broken file of a --faults corpus: ingest rejects it too
+        _ingest_once(raw, work / "warm-up", keep=True, jobs=1)
+        images = [p.read_bytes() for p in sorted((work / "warm-up" / "shards").glob("*.h5"))]
+        shutil.rmtree(work / "warm-up")
+        _SCRATCH["dir"] = work / "write"
         parts = (
             ("json", _parse_only, frames),
             ("json_open", _parse_only_open, frames),
             ("json_scan", _scan_only, frames),
             ("mel", _mels_only, decoded),
             ("decode", _decode_only, good),
+            ("write", _write_only, images),
         )
+
+        def scratch() -> None:
+            shutil.rmtree(_SCRATCH["dir"], ignore_errors=True)
+            _SCRATCH["dir"].mkdir()
+
+        scratch()
         for _, fn, items in parts:  # warm the page cache, and load what each part imports or compiles
             fn(items)
-        _ingest_once(raw, work / "warm-up", jobs=1)
         # Rounds interleave the ceilings and ingest, one of each per job count, so that a slow spell of the
         # machine slows both; the paired figures are medians over rounds of each round's own ratio.
         rounds: dict[int, list[tuple[dict, float]]] = {1: [], 2: []}
         for r in range(args.repeats):
             for jobs in (1, 2):
+                scratch()
                 c = {name: _timed(fn, _split(items, jobs), jobs) for name, fn, items in parts}
                 seconds, summary = _ingest_once(raw, work / f"out{r}", jobs=jobs)
                 rounds[jobs].append((c, seconds))
@@ -266,6 +297,9 @@ def main() -> None:
                 ("combined_ratio_scan_ceiling_paired", "json_scan"),
             ):
                 figures[key] = statistics.median((c[json_part] + c["mel"]) / t for c, t in rounds[jobs])
+            figures["with_decode_and_write_ratio_paired"] = statistics.median(
+                (c["json"] + c["mel"] + c["decode"] + c["write"]) / t for c, t in rounds[jobs]
+            )
             results[f"jobs{jobs}"] = figures
         results["scaling_2_jobs"] = results["jobs1"]["seconds_end_to_end"] / results["jobs2"]["seconds_end_to_end"]
         results["scaling_2_jobs_paired"] = statistics.median(
@@ -299,7 +333,8 @@ def main() -> None:
         print(
             f"ingest: {j1['frames_per_s']:.0f} frames/s ({j1['frames_ratio']:.2f} of JSON-only), "
             f"{j1['audio_s_per_s']:.0f} s audio/s ({j1['audio_ratio']:.2f} of log-mel-only), "
-            f"{j1['combined_ratio']:.2f} of JSON+log-mel ({j1['with_decode_ratio']:.2f} counting decoding; "
+            f"{j1['combined_ratio']:.2f} of JSON+log-mel ({j1['with_decode_ratio']:.2f} counting decoding, "
+            f"{j1['with_decode_and_write_ratio']:.2f} decoding and writing; "
             f"{j1['combined_ratio_scan_ceiling']:.2f} with the scan ceiling; paired by round "
             f"{j1['combined_ratio_paired']:.2f} and {j1['combined_ratio_scan_ceiling_paired']:.2f}) with 1 job; "
             f"2 jobs {j2['combined_ratio']:.2f} of the 2-process ceiling, {results['scaling_2_jobs']:.2f}x scaling "
