@@ -253,6 +253,11 @@ def _serve(conn: Connection, inherited: list[Connection], init: Callable, initar
             _reply(conn, job, False, exc)
 
 
+#: Whether a Connection's fileno() is a file descriptor that os.write and os.readv take (a socket, here):
+#: then the buffers go unframed, straight from and into place (Connection.recv_bytes_into copies twice).
+_RAW_FD = os.name == "posix"
+
+
 def _reply(conn: Connection, job: int, ok: bool, value: object) -> None:
     """Send a result or an exception; one that cannot be pickled goes as a RuntimeError with its traceback.
 
@@ -279,11 +284,6 @@ def _reply(conn: Connection, job: int, ok: bool, value: object) -> None:
                 raw = raw[os.write(conn.fileno(), raw) :]
         else:
             conn.send_bytes(raw)
-
-
-#: Whether a Connection's fileno() is a file descriptor that os.write and os.readv take (a socket, here):
-#: then the buffers go unframed, straight from and into place (Connection.recv_bytes_into copies twice).
-_RAW_FD = os.name == "posix"
 
 
 def _read_reply(conn: Connection) -> tuple:

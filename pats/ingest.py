@@ -210,7 +210,7 @@ def _work(task: Task) -> Extracted:
 
 def _words_of(path: str) -> list[str]:
     try:
-        return read_words(path).word.tolist()  # the cached reader: a one-job run parses each file once
+        return read_words(path).word.tolist()  # cached: a one-job run reuses the last few files read
     except (transcripts.TranscriptError, OSError):
         return []  # reported by the interval that uses it
 
