@@ -138,9 +138,10 @@ def read_segment(
                 raise AudioError(f"{path}: segment starts at {start:.3f} s but the file ends at {total / sr:.3f} s")
             n = total - s0 if duration is None else round(duration * sr)
             pre = min(s0, round(MP3_PREROLL * sr)) if f.format == "MP3" else 0
-            # 16-bit PCM is read as int16 and scaled here: libsndfile's own float conversion takes ten times as
-            # long, and int16 x 2**-15 is exact in float32, the value libsndfile gives.
-            pcm16 = f.subtype == "PCM_16"
+            # Uncompressed 16-bit PCM is read as int16 and scaled here: libsndfile's own float conversion takes
+            # three times as long, and int16 x 2**-15 is exact in float32, the value libsndfile gives. (FLAC
+            # decodes no faster as int16, and the scaling would be one more pass.)
+            pcm16 = f.subtype == "PCM_16" and f.format != "FLAC"
             with _quiet_stderr() if f.format == "MP3" else contextlib.nullcontext():
                 f.seek(s0 - pre)
                 data = f.read(pre + min(n, total - s0), dtype="int16" if pcm16 else "float32", always_2d=True)[pre:]

@@ -288,8 +288,8 @@ def test_read_segment_mp3_matches_full_decode(tmp_path):
 
 @pytest.mark.parametrize("fmt", ["wav", "flac"])
 def test_read_segment_16_bit_pcm_equals_libsndfile_float_decode(tmp_path, test_signal, fmt):
-    """16-bit PCM is read as int16 and scaled by 2**-15: the same float32 bits as libsndfile's own conversion,
-    mono and stereo, the full range included."""
+    """16-bit PCM WAV is read as int16 and scaled by 2**-15, FLAC as float32 by libsndfile: either way the same
+    float32 bits as libsndfile's own conversion, mono and stereo, the full range included."""
     data, sr = test_signal
     edges = np.array([[-1.0, 1.0], [1.0, -1.0], [-32767 / 32768, 1 / 32768]], np.float32)  # -32768, 32767, ...
     data = np.concatenate([edges, data])
